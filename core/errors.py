@@ -1,0 +1,29 @@
+"""Domain exceptions. Messages tell the experimenter what to do, not just what failed."""
+
+
+class ConsoleError(Exception):
+    """Base of every error we raise on purpose; the command line prints it as one line."""
+
+
+class CalibrationError(ConsoleError):
+    """A calibration cannot be turned into a usable mapping.
+
+    ``postures`` names the postures the participant should form again (may be empty when the
+    problem is not tied to one posture).
+    """
+
+    def __init__(self, message: str, postures: tuple[str, ...] = ()):
+        super().__init__(message)
+        self.postures = tuple(postures)
+
+
+class ConfigError(ConsoleError):
+    """A configuration value is missing, of the wrong type or out of range; names the key."""
+
+
+class PluginError(ConsoleError):
+    """A curriculum plugin is unknown, failed to load, raised or broke its contract."""
+
+
+class SessionFileError(ConsoleError):
+    """A session file is missing, not a session file, or damaged beyond what can be read."""

@@ -1,0 +1,40 @@
+"""Whole trials of the HML model in the synergy reduction, for planning, estimation and fits.
+
+A trial starts with ``s = d = 0`` (the authors' code resets the command and the velocity
+filter; x and W_hat carry over) and runs until the capture rule of :mod:`core.game` holds or
+``max_steps`` samples have passed. Randomness comes from ``seed`` alone, so a rollout repeats
+exactly whichever thread runs it.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from core.game import CAPTURE_SAMPLES, CAPTURE_VARIANCE, captured
+from core.model import synergy_step
+
+
+@njit(cache=True, nogil=True)
+def synergy_trial(p, W, D, x, w_hat, target, seed, max_steps, xs_out):
+    """Run one trial in place on ``x`` (2) and ``w_hat`` (2 x 4).
+
+    ``xs_out`` (max_steps x 2) receives the cursor at each sample. Returns the number of
+    samples written and whether the target was captured.
+    """
+    np.random.seed(seed)
+    d = np.zeros(4)
+    s = np.zeros(4)
+    sq_d = np.sqrt(D)
+    nu_u = np.empty(4)
+    nu_q = np.empty(4)
+    for k in range(max_steps):
+        xs_out[k, 0] = x[0]
+        xs_out[k, 1] = x[1]
+        if captured(xs_out, k + 1, target, CAPTURE_SAMPLES, CAPTURE_VARIANCE):
+            return k + 1, True
+        for i in range(4):
+            nu_u[i] = sq_d[i] * np.random.standard_normal()
+        for i in range(4):
+            nu_q[i] = sq_d[i] * np.random.standard_normal()
+        synergy_step(p, W, D, x, w_hat, d, s, target, nu_u, nu_q)
+    return max_steps, False
