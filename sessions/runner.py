@@ -58,6 +58,10 @@ class Estimator(Protocol):
 
     def belief(self): ...  # a core.curriculum.Belief, or None
 
+    # Optional: ``reserved_datasets(n_joints) -> {path: (dtype, shape)}`` fixed datasets the
+    # writer creates up front, and ``checkpoint() -> {path: array}`` written into them after
+    # every estimate (so a resumed session continues from the filter's state).
+
 
 @dataclass(frozen=True)
 class Snapshot:
@@ -515,6 +519,10 @@ class SessionRunner:
             self.estimates.append(row)
             if self.writer is not None:
                 self.writer.append("estimates", trial=[k], **{c: [v] for c, v in row.items()})
+                checkpoint = getattr(self.estimator, "checkpoint", None)
+                if checkpoint is not None:
+                    for name, value in checkpoint().items():
+                        self.writer.write_fixed(name, value)
             self._notify("estimate", (k, row))
 
     def _finish_estimates(self):
