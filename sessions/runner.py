@@ -85,7 +85,7 @@ class SessionRunner:
     """Runs one session. ``writer`` may be None (nothing is saved, e.g. in quick tests);
     ``mapping`` skips calibration (the GUI wizard calibrates on its own);
     ``listeners`` are called from the runner thread as ``listener(kind, payload)`` with kind
-    "phase", "trial", "estimate", "event", "calibration"."""
+    "phase", "trial", "estimate", "event", "calibration", "decision"."""
 
     def __init__(self, config: SessionConfig, source: GloveSource, curriculum: Curriculum,
                  writer: SessionWriter | None = None, estimator: Estimator | None = None,
@@ -98,6 +98,7 @@ class SessionRunner:
         self.writer = writer
         self.estimator = estimator
         self.mapping = mapping
+        self._calibration_samples = None  # set by use_calibration
         self.pause_at_breaks = pause_at_breaks
         self.auto_resume = auto_resume_after_reconnect
         self.listeners = list(listeners)
@@ -250,6 +251,8 @@ class SessionRunner:
         try:
             if self.mapping is None:
                 self._calibrate()
+            elif self._calibration_samples is not None:
+                self._save_calibration(*self._calibration_samples)
             self._set_mapping(self.mapping)
             self._familiarize()
             self._train()
@@ -287,10 +290,26 @@ class SessionRunner:
                 samples.append(frame.q)
         return np.array(samples)
 
+    def calibration_settings(self) -> CalibrationSettings:
+        """The configured acceptance limits of a calibration."""
+        return CalibrationSettings(min_samples=self.config["calibration.min_samples"],
+                                   hold_tol_rad=self.config["calibration.hold_tol_rad"])
+
+    def use_calibration(self, samples: np.ndarray, labels) -> Mapping:
+        """Calibrate from posture samples recorded outside the runner, before ``run``.
+
+        The GUI's wizard records posture by posture so that the experimenter can redo single
+        postures; this computes the mapping with the session's settings (raising
+        :class:`CalibrationError` naming the postures to redo), makes ``run`` use it, and has
+        ``run`` write the samples and the mapping to /calibration like its own calibration.
+        """
+        self.mapping = calibrate(samples, labels, self.calibration_settings())
+        self._calibration_samples = (np.asarray(samples), list(labels))
+        return self.mapping
+
     def _calibrate(self):
         names = list(self.config["calibration.postures"])
-        settings = CalibrationSettings(min_samples=self.config["calibration.min_samples"],
-                                       hold_tol_rad=self.config["calibration.hold_tol_rad"])
+        settings = self.calibration_settings()
         timeout = self.config["glove.read_timeout_s"]
         recorded = {}
         redo = names
@@ -308,6 +327,10 @@ class SessionRunner:
                     raise
                 redo = list(exc.postures)
         self._posture = None
+        self._save_calibration(samples, labels)
+
+    def _save_calibration(self, samples, labels):
+        """Write the calibration samples and the mapping to the file; tell the listeners."""
         if self.writer is not None:
             m = self.mapping
             self.writer.append("calibration", q=samples, labels=labels)
@@ -408,6 +431,7 @@ class SessionRunner:
             future = self._submit_plan(k + 1, target_idx) if k + 1 < total else None
             trial = self._run_trial(k, block, current, target_idx, max_samples)
             self._write_decision(k, decision, planning_ms, waited_ms)
+            self._notify("decision", (k, decision, planning_ms, waited_ms))
             if trial.interrupted:
                 # the same target again, planned from the same place
                 future = self._planner.submit(lambda d=decision: (d, 0.0))
