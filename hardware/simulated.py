@@ -66,7 +66,7 @@ class SimulatedParticipant(GloveSource):
         return f"simulated participant (model {self.preset.name})"
 
     def start(self) -> None:
-        self._wall0 = time.monotonic()
+        self._wall0 = time.monotonic() - self.k * self.dt  # a restart continues the clock
 
     def set_mapping(self, mapping: Mapping) -> None:
         self.mapping = mapping
