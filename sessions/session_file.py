@@ -147,8 +147,8 @@ def _open(path: Path) -> h5py.File:
     if not path.exists():
         raise SessionFileError(f"session file {path} does not exist")
     try:
-        return h5py.File(path, "r", swmr=True, locking=False)
-    except OSError as exc:
+        return h5py.File(path, "r", swmr=True)
+    except (OSError, RuntimeError) as exc:  # h5py raises both for damaged superblocks
         raise SessionFileError(f"{path} is not a readable HDF5 file ({exc}); it may be "
                                "truncated or overwritten, check the copy on the recording machine") from None
 

@@ -1,0 +1,180 @@
+"""The session runner with the simulated participant: protocol, file contents, control, faults."""
+import threading
+
+import numpy as np
+import pytest
+
+from core.game import TARGETS, reach_error, straightness
+from hardware.source import GloveDisconnected
+from sessions.config import resolve
+from sessions.session_file import read_session
+from sessions.simulate import build_simulated
+
+SMALL = {"protocol.blocks": 2, "protocol.trials_per_block": 3, "protocol.familiarization_s": 1.0,
+         "calibration.hold_s": 0.8, "calibration.settle_s": 0.5}
+
+
+def small_config(**extra):
+    return resolve({**SMALL, **extra})
+
+
+def run_small(tmp_path, name="s.h5", **extra):
+    session = build_simulated(small_config(**extra), tmp_path / name)
+    status = session.runner.run()
+    return session, status, read_session(tmp_path / name)
+
+
+def test_a_short_session_writes_a_complete_consistent_file(tmp_path):
+    session, status, d = run_small(tmp_path)
+    assert status == "completed" and d.attrs["status"] == "completed"
+    trials, stream = d.tables["trials"], d.tables["stream"]
+    assert d.rows("trials") == 6 and list(trials["block"]) == [0, 0, 0, 1, 1, 1]
+    assert d.rows("calibration") == 16 * 80  # 16 postures x 0.8 s at 100 Hz
+    assert np.isfinite(d.fixed["calibration/Phi"]).all()
+    for k in range(6):  # every trial's samples are in the stream and reproduce its metrics
+        rows = stream["trial"] == k
+        t, x = stream["t"][rows], stream["x"][rows]
+        assert trials["duration"][k] == pytest.approx(t[-1] - t[0])
+        assert trials["re"][k] == pytest.approx(reach_error(t - t[0], x, trials["target"][k]))
+        assert trials["sot"][k] == pytest.approx(straightness(x, trials["start"][k], trials["target"][k]))
+        C, q_mean = d.fixed["calibration/C"], d.fixed["calibration/q_mean"]
+        np.testing.assert_allclose(x, (stream["q"][rows] - q_mean) @ C.T + 2.5, atol=1e-9)
+    # consecutive trials chain: each starts at the previous target, the first at the centre
+    np.testing.assert_array_equal(trials["start"][0], TARGETS[2])
+    np.testing.assert_array_equal(trials["start"][1:], trials["target"][:-1])
+    chosen = d.tables["decisions"]["chosen"]
+    np.testing.assert_array_equal(TARGETS[chosen], trials["target"])
+    assert d.rows("truth") == 6 and d.tables["truth"]["fme"][-1] < 1.0
+    assert "break" in set(d.tables["events"]["kind"])
+    assert np.all(np.diff(stream["t"]) > 0)
+
+
+def test_sessions_repeat_for_a_seed(tmp_path):
+    _, _, a = run_small(tmp_path, "a.h5", **{"session.seed": 4})
+    _, _, b = run_small(tmp_path, "b.h5", **{"session.seed": 4})
+    _, _, c = run_small(tmp_path, "c.h5", **{"session.seed": 5})
+    np.testing.assert_array_equal(a.tables["stream"]["q"], b.tables["stream"]["q"])
+    np.testing.assert_array_equal(a.tables["trials"]["re"], b.tables["trials"]["re"])
+    assert not np.array_equal(a.tables["trials"]["re"], c.tables["trials"]["re"])
+
+
+def test_abort_from_another_thread_keeps_what_was_recorded(tmp_path):
+    seen = []
+    session = build_simulated(small_config(**{"protocol.trials_per_block": 50}), tmp_path / "s.h5",
+                              listeners=(lambda kind, p: seen.append(kind),))
+    runner = session.runner
+
+    def abort_after_three_trials(kind, payload):
+        if kind == "trial" and payload[0].index == 2:
+            threading.Timer(0.0, runner.abort).start()
+
+    runner.listeners.append(abort_after_three_trials)
+    assert runner.run() == "aborted"
+    d = read_session(tmp_path / "s.h5")
+    assert d.attrs["status"] == "aborted"
+    assert 3 <= d.rows("trials") < 100
+    assert "aborted" in set(d.tables["events"]["kind"])
+
+
+def test_pause_holds_between_trials_until_resumed(tmp_path):
+    session = build_simulated(small_config(), tmp_path / "s.h5")
+    runner = session.runner
+    state = {}
+
+    def pause_once(kind, payload):
+        if kind == "trial" and payload[0].index == 1 and "paused" not in state:
+            runner.pause()
+            state["paused"] = True
+
+            def check_and_resume():
+                snap = runner.snapshot()
+                state["snapshot"] = snap
+                state["trials_at_pause"] = len(runner.history)
+                runner.resume()
+
+            threading.Timer(0.3, check_and_resume).start()
+
+    runner.listeners.append(pause_once)
+    assert runner.run() == "completed"
+    assert state["snapshot"].paused and state["snapshot"].status == "paused"
+    assert state["trials_at_pause"] == 2  # no trial ran while paused
+    kinds = list(read_session(tmp_path / "s.h5").tables["events"]["kind"])
+    assert kinds.index("pause") < kinds.index("resume")
+
+
+class FlakyGlove:
+    """Wraps the simulated participant; the glove drops out once during trial ``at_trial``."""
+
+    def __init__(self, inner, runner_ref, at_trial=3, after_samples=40):
+        self.inner, self.runner_ref = inner, runner_ref
+        self.at_trial, self.after = at_trial, after_samples
+        self.count = None
+        self.dropped = False
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    def set_task(self, task):
+        self.inner.set_task(task)
+        if task.trial_start and len(self.runner_ref[0].history) == self.at_trial and not self.dropped:
+            self.count = 0
+
+    def read(self, timeout):
+        if self.count is not None:
+            self.count += 1
+            if self.count > self.after:
+                self.count, self.dropped = None, True
+                raise GloveDisconnected("USB cable pulled")
+        return self.inner.read(timeout)
+
+    def reconnect(self):
+        return None
+
+
+def test_a_disconnect_interrupts_the_trial_which_is_then_repeated(tmp_path):
+    session = build_simulated(small_config(), tmp_path / "s.h5")
+    runner = session.runner
+    flaky = FlakyGlove(session.participant, [runner])
+    runner.source = flaky
+    assert runner.run() == "completed"
+    d = read_session(tmp_path / "s.h5")
+    trials = d.tables["trials"]
+    assert d.rows("trials") == 7 and list(trials["interrupted"]).count(1) == 1
+    k = int(np.flatnonzero(trials["interrupted"])[0])
+    assert k == 3
+    np.testing.assert_array_equal(trials["target"][k], trials["target"][k + 1])  # same target again
+    assert (d.tables["stream"]["trial"] == 3).sum() == 40 + round(trials["duration"][k + 1] / 0.01) + 1
+    kinds = list(d.tables["events"]["kind"])
+    assert kinds.index("disconnect") < kinds.index("reconnect")
+    assert "interrupted" in kinds
+
+
+def test_calibration_redoes_the_named_posture_once(tmp_path):
+    session = build_simulated(small_config(), tmp_path / "s.h5")
+    inner_read = session.participant.read
+    state = {"posture": None, "spoiled": False}
+    original_set_task = session.participant.set_task
+
+    def set_task(task):
+        state["posture"] = task.posture
+        original_set_task(task)
+
+    def read(timeout):
+        frame = inner_read(timeout)
+        if state["posture"] == "E" and not state["spoiled"]:
+            frame.q[0] = np.nan
+            state["nan_sent"] = True
+        return frame
+
+    def spoil_only_first(task):
+        if state.get("nan_sent") and task.posture != "E":
+            state["spoiled"] = True
+        set_task(task)
+
+    session.participant.set_task = spoil_only_first
+    session.participant.read = read
+    assert session.runner.run() == "completed"
+    d = read_session(tmp_path / "s.h5")
+    messages = [m for k, m in zip(d.tables["events"]["kind"], d.tables["events"]["message"]) if k == "warning"]
+    assert any("E" in m and "NaN" in m for m in messages)
+    assert np.isfinite(d.tables["calibration"]["q"]).all()
