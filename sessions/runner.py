@@ -99,6 +99,8 @@ class SessionRunner:
         self.estimator = estimator
         self.mapping = mapping
         self._calibration_samples = None  # set by use_calibration
+        self._resume_at = None  # (first trial, current target) set by continue_from
+        self._estimator_state = None
         self.pause_at_breaks = pause_at_breaks
         self.auto_resume = auto_resume_after_reconnect
         self.listeners = list(listeners)
@@ -254,7 +256,8 @@ class SessionRunner:
             elif self._calibration_samples is not None:
                 self._save_calibration(*self._calibration_samples)
             self._set_mapping(self.mapping)
-            self._familiarize()
+            if self._resume_at is None:
+                self._familiarize()
             self._train()
             status = "completed"
         except SessionAborted as exc:
@@ -307,6 +310,18 @@ class SessionRunner:
         self._calibration_samples = (np.asarray(samples), list(labels))
         return self.mapping
 
+    def continue_from(self, history: list[TrialSummary], estimator_state=None) -> None:
+        """Continue an interrupted session after ``history`` (its completed trials): no
+        calibration (the runner must have been given the mapping) and no familiarization.
+        ``estimator_state`` (the old file's SessionData) goes to ``estimator.restore`` if the
+        estimator has one, after ``begin``."""
+        if self.mapping is None:
+            raise ValueError("continue_from needs the mapping of the interrupted session")
+        self.history = list(history)
+        self._estimator_state = estimator_state
+        current = history[-1].target if history else START_TARGET
+        self._resume_at = (len(history), current)
+
     def _calibrate(self):
         names = list(self.config["calibration.postures"])
         settings = self.calibration_settings()
@@ -345,6 +360,9 @@ class SessionRunner:
         self.source.set_mapping(mapping)
         if self.estimator is not None:
             self.estimator.begin(mapping, self.seed)
+            restore = getattr(self.estimator, "restore", None)
+            if self._estimator_state is not None and restore is not None:
+                restore(self._estimator_state)
 
     def _familiarize(self):
         self._set_phase("familiarization", Task("familiarization"))
@@ -417,10 +435,9 @@ class SessionRunner:
 
     def _train(self):
         total = self.blocks * self.per_block
-        current = START_TARGET
+        k, current = self._resume_at or (0, START_TARGET)
         max_samples = int(np.ceil(self.config["protocol.max_trial_s"] / 0.01)) + 1
-        future = self._submit_plan(0, current)
-        k = 0
+        future = self._submit_plan(k, current)
         while k < total:
             block = k // self.per_block
             if k > 0 and k % self.per_block == 0:

@@ -38,7 +38,7 @@ class SimulatedSession:
 
 
 def build_simulated(config: SessionConfig, out: str | Path | None, estimator=None,
-                    listeners=()) -> SimulatedSession:
+                    listeners=(), extra_attrs: dict | None = None) -> SimulatedSession:
     """Build everything for one simulated session (nothing runs yet).
 
     Raises ConfigError / PluginError for a bad model, curriculum or settings before any file
@@ -65,6 +65,7 @@ def build_simulated(config: SessionConfig, out: str | Path | None, estimator=Non
             "seed": int(config["session.seed"]),
             "model": preset.name,
             "config_toml": config.to_toml(),
+            **(extra_attrs or {}),
         }
         extra = getattr(estimator, "reserved_datasets", lambda n: {})(participant.n_joints)
         writer = SessionWriter(out, attrs, participant.n_joints, extra_fixed=extra)

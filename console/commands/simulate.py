@@ -18,6 +18,8 @@ def add_parser(sub):
     p.add_argument("--config", help="session TOML overriding resources/default_config.toml")
     p.add_argument("--out", required=True, help="session file to write (.h5)")
     p.add_argument("--force", action="store_true", help="overwrite an existing --out file")
+    p.add_argument("--resume", metavar="FILE",
+                   help="continue the interrupted session FILE into --out (FILE is not changed)")
     p.add_argument("--quiet", action="store_true", help="print only the final summary line")
     p.set_defaults(run=run)
 
@@ -47,13 +49,23 @@ def overrides_from_args(args) -> dict:
     return o
 
 
+def _config_of(path):
+    import tomllib
+
+    from sessions import config as cfg
+    from sessions.session_file import read_session
+
+    try:
+        return cfg.resolve(tomllib.loads(str(read_session(path).attrs.get("config_toml", ""))))
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path} holds no readable configuration ({exc})") from None
+
+
 def run(args) -> int:
     from sessions import config as cfg
     from sessions.estimation import make_estimator
     from sessions.simulate import build_simulated
 
-    overrides = overrides_from_args(args)
-    config = cfg.load(args.config, overrides) if args.config else cfg.resolve(overrides)
     out = Path(args.out)
     if out.exists() and not args.force:
         raise ConfigError(f"{out} exists; choose another --out or pass --force to overwrite it")
@@ -68,8 +80,21 @@ def run(args) -> int:
                       f"RE {summary.re:.3f}, SoT {summary.sot:.3f}", flush=True)
 
     t0 = time.perf_counter()
-    estimator = make_estimator(config)
-    session = build_simulated(config, out, estimator=estimator, listeners=(progress,))
+    if args.resume:
+        from sessions.resume import resume_simulated
+
+        if Path(args.resume).resolve() == out.resolve():
+            raise ConfigError("--resume FILE and --out must differ: the interrupted file is kept as it is")
+        if overrides_from_args(args) or args.config:
+            raise ConfigError("--resume continues with the interrupted session's own settings; "
+                              "drop the other options")
+        config = _config_of(args.resume)
+        session = resume_simulated(args.resume, out, estimator=make_estimator(config),
+                                   listeners=(progress,))
+    else:
+        overrides = overrides_from_args(args)
+        config = cfg.load(args.config, overrides) if args.config else cfg.resolve(overrides)
+        session = build_simulated(config, out, estimator=make_estimator(config), listeners=(progress,))
     status = session.runner.run()
     wall = time.perf_counter() - t0
     n = len(session.runner.history)
