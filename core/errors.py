@@ -27,3 +27,7 @@ class PluginError(ConsoleError):
 
 class SessionFileError(ConsoleError):
     """A session file is missing, not a session file, or damaged beyond what can be read."""
+
+
+class EstimatorError(ConsoleError):
+    """The skill estimator cannot run on what it was given (mapping, settings, checkpoint)."""
