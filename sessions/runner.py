@@ -54,7 +54,8 @@ class Estimator(Protocol):
 
     def begin(self, mapping: Mapping, seed: int) -> None: ...
 
-    def update(self, trial: TrialData) -> dict: ...  # one /estimates row (without "trial")
+    def update(self, trial: TrialData) -> dict: ...  # one /estimates row (without "trial");
+    # an optional "messages" entry (strings) is logged as events of kind "estimator" instead
 
     def belief(self): ...  # a core.curriculum.Belief, or None
 
@@ -557,7 +558,10 @@ class SessionRunner:
             except Exception as exc:  # noqa: BLE001 - the estimator must not end the session
                 self._event("error", f"estimator failed on trial {k + 1}: {type(exc).__name__}: {exc}")
                 continue
+            messages = row.pop("messages", ())
             self.estimates.append(row)
+            for message in messages:
+                self._event("estimator", message)
             if self.writer is not None:
                 self.writer.append("estimates", trial=[k], **{c: [v] for c, v in row.items()})
                 checkpoint = getattr(self.estimator, "checkpoint", None)
