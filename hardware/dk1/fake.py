@@ -27,7 +27,8 @@ Faults, on request (``inject_garbage``, ``truncate_next``, ``mangle_next``, ``st
 
 With ``keep_log=True`` every packet written is kept as a :class:`SentFrame` (time stamp taken
 right after its last byte was written, on ``time.monotonic``), so that tests can check what
-arrived against what was sent.
+arrived against what was sent; ``events`` lists (time, "stall" | "disconnect" | "reconnect").
+``limit`` stops sending packets after that many (of any kind), for runs of a known length.
 """
 from __future__ import annotations
 
@@ -150,12 +151,13 @@ class FakeDK1:
     ``rate_hz``: packets per second while streaming. ``link_path``: where the device link
     goes (default: a fresh temporary directory). ``streaming``: False makes a firmware that
     ignores ``{S}`` and only answers ``{Q}``. ``imu``: the quaternion sent with every packet.
+    ``limit``: send no more than this many packets (None: no limit).
     """
 
     def __init__(self, generator: FrameGenerator = hand_wave, *, rate_hz: float = 100.0,
                  faults: FakeFaults = FakeFaults(), seed: int = 0,
                  link_path: str | Path | None = None, device_id: str = "DK1-FAKE-0001",
-                 streaming: bool = True, keep_log: bool = False,
+                 streaming: bool = True, keep_log: bool = False, limit: int | None = None,
                  imu: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)):
         if not rate_hz > 0:
             raise ConfigError(f"fake-dk1 --rate: must be positive, got {rate_hz}")
@@ -166,7 +168,9 @@ class FakeDK1:
         self.supports_streaming = streaming
         self.keep_log = keep_log
         self.imu = np.asarray(imu, dtype=float)
+        self.limit = limit
         self.log: list[SentFrame] = []
+        self.events: list[tuple[float, str]] = []
         self.counts = FakeCounts()
         self._rng = np.random.default_rng(seed)
         self._own_dir: Path | None = None
@@ -238,6 +242,11 @@ class FakeDK1:
         return os.ttyname(slave) if slave is not None else None
 
     @property
+    def sent(self) -> int:
+        """Packets written so far, of any kind."""
+        return self._seq
+
+    @property
     def streaming(self) -> bool:
         """True between ``{S}`` and ``{s}``."""
         return self._streaming
@@ -257,8 +266,10 @@ class FakeDK1:
 
     def stall(self, seconds: float) -> None:
         """Neither read nor write for ``seconds``."""
-        self._stall_until = time.monotonic() + float(seconds)
+        now = time.monotonic()
+        self._stall_until = now + float(seconds)
         self.counts.stalls += 1
+        self.events.append((now, "stall"))
 
     def disconnect(self, down_s: float | None = None) -> None:
         """Unplug: close the pseudo-terminal; come back after ``down_s`` s (None: on
@@ -328,11 +339,13 @@ class FakeDK1:
             if self._want_disconnect is not None and self._master is not None:
                 self._close_pty(drain=True)
                 self.counts.disconnects += 1
+                self.events.append((time.monotonic(), "disconnect"))
                 self._reconnect_at = time.monotonic() + self._want_disconnect
                 self._want_disconnect = None
             if self._master is None:
                 if self._reconnect_at is not None and now >= self._reconnect_at:
                     self._open_pty()
+                    self.events.append((time.monotonic(), "reconnect"))
                 else:
                     time.sleep(0.005)
                 continue
@@ -370,7 +383,9 @@ class FakeDK1:
                 self._emit()
 
     def _emit(self) -> None:
-        """Write one packet, with whatever fault is due."""
+        """Write one packet, with whatever fault is due (none once ``limit`` is reached)."""
+        if self.limit is not None and self._seq >= self.limit:
+            return
         q = np.asarray(self.generator(time.monotonic() - self._t0), dtype=float)
         body = TextFrameParser.encode(q, self.imu)
         rng = self._rng
