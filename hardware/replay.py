@@ -134,7 +134,7 @@ class ReplaySource(GloveSource):
                  loop: bool = False, parser: FrameParser | None = None,
                  gap_s: float = DEFAULT_GAP_S):
         if not speed > 0:
-            raise ConfigError(f"replay speed: must be positive, got {speed}")
+            raise ConfigError(f"glove.replay.speed: must be positive, got {speed}")
         self.path = Path(path)
         self.realtime = realtime
         self.virtual_clock = not realtime

@@ -1,10 +1,12 @@
 """The interface every glove source implements, and the frame it yields."""
 from __future__ import annotations
 
+import inspect
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from core.errors import ConfigError
 from hardware.errors import GloveError
 
 N_JOINTS = 20  #: the DK1 gives 5 fingers x 4 linkage angles
@@ -78,6 +80,23 @@ class GloveSource:
     name = "glove"
     virtual_clock = False
     n_joints = N_JOINTS
+
+    @classmethod
+    def from_config(cls, table: dict, section: str, **fixed):
+        """Construct from a configuration table (e.g. ``[glove.dk1]``) plus ``fixed`` keyword
+        arguments; an unknown or ill-typed key is a ConfigError naming ``section.key``."""
+        accepted = inspect.signature(cls).parameters
+        for key in table:
+            if key not in accepted or key in fixed:
+                known = ", ".join(k for k in accepted if k not in fixed)
+                raise ConfigError(f"{section}.{key}: unknown setting (known: {known})")
+        for key, param in accepted.items():
+            if param.default is param.empty and key not in table and key not in fixed:
+                raise ConfigError(f"{section}.{key}: missing; this setting is required")
+        try:
+            return cls(**table, **fixed)
+        except TypeError as e:
+            raise ConfigError(f"{section}: {e}") from None
 
     def start(self) -> None:
         """Open the device or begin producing frames."""

@@ -24,6 +24,7 @@ What it does, in order:
 from __future__ import annotations
 
 import errno
+import math
 import threading
 import time
 from dataclasses import dataclass
@@ -63,7 +64,7 @@ def parse_usb_ids(usb_ids) -> list[tuple[int, int]]:
         try:
             vid, pid = (int(part, 16) for part in str(entry).split(":"))
         except ValueError:
-            raise ConfigError(f"glove.usb_ids: {entry!r} is not VID:PID in hexadecimal, "
+            raise ConfigError(f"glove.dk1.usb_ids: {entry!r} is not VID:PID in hexadecimal, "
                               "for example '04d8:ef44'") from None
         pairs.append((vid, pid))
     return pairs
@@ -75,12 +76,15 @@ def find_ports(usb_ids=DEFAULT_USB_IDS) -> list[str]:
     return sorted(p.device for p in list_ports.comports() if (p.vid, p.pid) in wanted)
 
 
-def _positive(key: str, value: float) -> float:
-    value = float(value)
-    if not value > 0:
-        raise ConfigError(f"glove.{key}: must be a positive number of seconds or Hz, "
-                          f"got {value}")
-    return value
+def _positive(key: str, value) -> float:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        number = math.nan
+    if not number > 0:
+        raise ConfigError(f"glove.dk1.{key}: must be a positive number of seconds or Hz, "
+                          f"got {value!r}")
+    return number
 
 
 class DK1Source(GloveSource):
@@ -103,19 +107,22 @@ class DK1Source(GloveSource):
                  gap_s: float = DEFAULT_GAP_S, reconnect_timeout_s: float = 10.0,
                  backoff_s: tuple[float, float] = (0.25, 4.0), buffer_frames: int = 60_000):
         if mode not in MODES:
-            raise ConfigError(f"glove.mode: {mode!r} is not one of {', '.join(MODES)}")
+            raise ConfigError(f"glove.dk1.mode: {mode!r} is not one of {', '.join(MODES)}")
         self.port = port
         self.usb_ids = tuple(usb_ids)
         parse_usb_ids(self.usb_ids)
         self.mode = mode
         self.parser = parser if parser is not None else TextFrameParser()
         if not isinstance(self.parser, FrameParser):
-            raise ConfigError("glove.parser: needs a parse(body) method, a name and a "
+            raise ConfigError("glove.dk1.parser: needs a parse(body) method, a name and a "
                               "verified flag (see hardware.dk1.parser.FrameParser)")
         self.probe_timeout = _positive("probe_timeout", probe_timeout)
         self.watchdog_s = _positive("watchdog_s", watchdog_s)
         self.poll_period = 1.0 / _positive("poll_hz", poll_hz)
         self.reconnect_timeout_s = _positive("reconnect_timeout_s", reconnect_timeout_s)
+        if len(backoff_s) != 2:
+            raise ConfigError(f"glove.dk1.backoff_s: give [first, longest] seconds, got "
+                              f"{backoff_s!r}")
         self.backoff_s = (_positive("backoff_s", backoff_s[0]), _positive("backoff_s", backoff_s[1]))
         self.record_path = Path(record_path) if record_path is not None else None
         self._framer = Framer(max_frame_len)

@@ -68,7 +68,7 @@ class Framer:
 
     def __init__(self, max_len: int = DEFAULT_MAX_LEN):
         if int(max_len) < 2:
-            raise ConfigError(f"glove.max_frame_len: {max_len} is too small; use at least "
+            raise ConfigError(f"glove.dk1.max_frame_len: {max_len} is too small; use at least "
                               f"{DEFAULT_MAX_LEN // 4} bytes (a packet is about 200)")
         self.max_len = int(max_len)
         self.counts = FramerCounts()

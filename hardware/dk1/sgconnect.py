@@ -59,19 +59,19 @@ class SGConnectLibrary:
         if path is None:
             raise SGConnectUnavailable(
                 "libsgconnect is not installed (ctypes finds no 'SGConnect' library); install "
-                "SenseGlove's SGConnect or use the serial backend (glove.backend = 'serial')")
+                "SenseGlove's SGConnect or use the serial driver (DK1Source)")
         try:
             self._lib = ctypes.CDLL(path)
         except OSError as e:
             raise SGConnectUnavailable(f"cannot load libsgconnect from {path} ({e}); "
-                                       "reinstall it or use the serial backend") from e
+                                       "reinstall it or use the serial driver (DK1Source)") from e
         for symbol, (args, result) in self._SIGNATURES.items():
             try:
                 fn = getattr(self._lib, symbol)
             except AttributeError:
                 raise SGConnectUnavailable(
                     f"{path} has no function {symbol}; it is not an SGConnect with the C "
-                    "interface this console needs; use the serial backend") from None
+                    "interface this console needs; use the serial driver (DK1Source)") from None
             fn.argtypes, fn.restype = args, result
         self._out = ctypes.create_string_buffer(OUTPUT_BYTES)
 
@@ -108,7 +108,7 @@ class SGConnectSource(GloveSource):
                  watchdog_s: float = 2.0, reconnect_timeout_s: float = 10.0,
                  gap_s: float = DEFAULT_GAP_S, buffer_frames: int = 60_000):
         if not poll_hz > 0 or not watchdog_s > 0 or not reconnect_timeout_s > 0:
-            raise ConfigError("glove.poll_hz, glove.watchdog_s and glove.reconnect_timeout_s "
+            raise ConfigError("glove.sgconnect: poll_hz, watchdog_s and reconnect_timeout_s "
                               "must be positive")
         self.lib = SGConnectLibrary(library_path)
         self.device_address = device_address

@@ -209,7 +209,7 @@ def test_discovery_by_usb_id(monkeypatch):
     ({"watchdog_s": 0}, "watchdog_s"), ({"parser": object()}, "parser"),
 ])
 def test_bad_settings_name_their_key(kwargs, key):
-    with pytest.raises(ConfigError, match=f"glove.{key}"):
+    with pytest.raises(ConfigError, match=f"glove.dk1.{key}"):
         DK1Source("/dev/null", **kwargs)
 
 
@@ -230,3 +230,24 @@ def test_raw_recording_replays_to_the_same_frames(tmp_path):
     assert replay.parse_errors == status.parse_errors > 0
     assert replay.framing_errors == status.framing_errors > 0
     assert replay.describe().startswith("replay of capture.dk1raw (dk1raw, ")
+
+
+@pytest.mark.parametrize("table, message", [
+    ({"watchdog": 1.0}, "glove.dk1.watchdog: unknown setting"),
+    ({"watchdog_s": "fast"}, "glove.dk1.watchdog_s: must be a positive number"),
+    ({"backoff_s": [0.1]}, r"glove.dk1.backoff_s: give \[first, longest\]"),
+])
+def test_from_config_names_the_bad_key(table, message):
+    with pytest.raises(ConfigError, match=message):
+        DK1Source.from_config(table, "glove.dk1")
+
+
+def test_from_config_builds_a_working_source():
+    with FakeDK1() as fake:
+        source = DK1Source.from_config({"port": fake.path, "mode": "stream",
+                                        "backoff_s": [0.1, 1.0]}, "glove.dk1")
+        source.start()
+        try:
+            assert source.backoff_s == (0.1, 1.0) and source.read(1.0) is not None
+        finally:
+            source.stop()

@@ -112,5 +112,5 @@ def test_reset_forgets_a_partial_frame():
 
 
 def test_absurd_cap_is_a_config_error():
-    with pytest.raises(ConfigError, match="max_frame_len"):
+    with pytest.raises(ConfigError, match="glove.dk1.max_frame_len"):
         Framer(max_len=1)

@@ -140,3 +140,14 @@ def test_hdf5_without_a_stream_is_refused(tmp_path):
 def test_a_missing_file_says_so(tmp_path):
     with pytest.raises(ReplayError, match="cannot open the recording"):
         ReplaySource(tmp_path / "absent.mat")
+
+
+def test_from_config_requires_the_path(tmp_path):
+    from core.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="glove.replay.path: missing"):
+        ReplaySource.from_config({}, "glove.replay")
+    path = session_file(tmp_path / "s.h5", np.arange(3.0), np.zeros((3, N_JOINTS)))
+    replay = ReplaySource.from_config({"path": str(path), "loop": True}, "glove.replay",
+                                      realtime=False)
+    assert replay.loop and replay.virtual_clock

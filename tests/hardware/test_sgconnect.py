@@ -55,7 +55,7 @@ def stand_in(tmp_path, monkeypatch):
 
 def test_without_the_library_the_source_refuses_cleanly(monkeypatch):
     monkeypatch.setattr(sgconnect, "find_sgconnect", lambda: None)
-    with pytest.raises(SGConnectUnavailable, match="not installed.*serial backend"):
+    with pytest.raises(SGConnectUnavailable, match="not installed.*serial driver"):
         SGConnectSource("DK1-A")
 
 
