@@ -1,0 +1,379 @@
+"""numba kernels of the particle filter (``cache=True, nogil=True``; no fastmath).
+
+State of particle i (synergy reduction of the HML model, see :mod:`core.model`):
+``w_hat[i]`` (2 x 4), the synergy command ``s[i]`` (4, rad/s along each synergy), the synergy
+velocity filter ``d[i]`` (4) and the synergy position ``z[i] = Phi q`` (4, rad). The cursor is
+an input, not a state: every particle's command law sees the cursor shown to the participant.
+
+Observation: ``z_obs = Phi q_glove`` with independent glove noise of SD ``sigma_rad`` per joint,
+so ``z_obs ~ N(z, sigma_rad^2 diag(D))`` (the rows of Phi are orthogonal).
+
+Randomness: the draws of sample k of a trial come from :mod:`core.filter.random` seeded with
+:func:`sample_seed` ``(seed, k)``, in this fixed order: at sample 0 only, per particle the
+initial ``z`` jitter (4) and the trial's drift of W_hat (8), the process noise (per model step N x 8: 4 command, 4 velocity filter), the re-seed
+draws when the cloud degenerated (N x 8), the resampling uniform and the roughening draws (N x 8)
+when resampling. :func:`sample_noise` returns exactly these draws, so the NumPy oracle in the
+tests runs on the same noise. A trial therefore repeats for a seed whichever thread runs it.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from core.filter.random import fill_normal, normal, seed_state, uniform
+from core.model import DT, ETA, MU, SIGMA_U, synergy_step
+
+#: Flags returned by :func:`filter_trial` (bit mask).
+RECOVERED = 1  #: the cloud degenerated at least once and was re-seeded
+
+
+@njit(cache=True, nogil=True)
+def sample_seed(seed, k):
+    """64-bit seed of the generator of sample ``k`` of a trial with seed ``seed``."""
+    h = np.uint64(seed) * np.uint64(0x9E3779B97F4A7C15) + np.uint64(k + 1) * np.uint64(0xBF58476D1CE4E5B9)
+    h ^= h >> np.uint64(31)
+    h *= np.uint64(0x94D049BB133111EB)
+    return h ^ (h >> np.uint64(29))
+
+
+@njit(cache=True, nogil=True)
+def sample_noise(seed, k, n, n_steps, degenerate, resample):
+    """The draws :func:`filter_trial` makes at sample ``k`` (see the module docstring).
+
+    Returns ``(init (n x 12), process (n_steps x n x 8), reseed (n x 8), u, rough (n x 8))``;
+    ``init`` is drawn only at k = 0, ``reseed`` only when ``degenerate``, ``u`` and ``rough``
+    only when ``resample`` (otherwise zeros / NaN).
+    """
+    state = np.empty(4, dtype=np.uint64)
+    seed_state(sample_seed(seed, k), state)
+    init = np.zeros((n, 12))
+    if k == 0:
+        fill_normal(state, init)
+    process = np.empty((n_steps, n, 8))
+    fill_normal(state, process)
+    reseed = np.zeros((n, 8))
+    if degenerate:
+        fill_normal(state, reseed)
+    u = np.nan
+    rough = np.zeros((n, 8))
+    if resample:
+        u = uniform(state)
+        fill_normal(state, rough)
+    return init, process, reseed, u, rough
+
+
+@njit(cache=True, nogil=True)
+def ess_of(logw):
+    """Effective sample size (sum w)^2 / sum w^2 of log weights; 0 if none is finite."""
+    m = -np.inf
+    for i in range(logw.shape[0]):
+        if logw[i] > m:
+            m = logw[i]
+    if not np.isfinite(m):
+        return 0.0
+    s1 = 0.0
+    s2 = 0.0
+    for i in range(logw.shape[0]):
+        w = np.exp(logw[i] - m)
+        s1 += w
+        s2 += w * w
+    return s1 * s1 / s2
+
+
+@njit(cache=True, nogil=True)
+def normalized_weights(logw, out):
+    """Normalised weights (sum 1) of log weights into ``out``; NaN log weights count as 0."""
+    m = -np.inf
+    for i in range(logw.shape[0]):
+        if logw[i] > m:
+            m = logw[i]
+    total = 0.0
+    for i in range(logw.shape[0]):
+        w = np.exp(logw[i] - m) if logw[i] == logw[i] else 0.0
+        out[i] = w
+        total += w
+    for i in range(logw.shape[0]):
+        out[i] /= total
+
+
+@njit(cache=True, nogil=True)
+def systematic_indices(weights, u, out):
+    """Systematic resampling: ``out[j]`` = ancestor of new particle j for offsets (u + j) / N.
+
+    ``weights`` sum to 1 up to round-off; an index that would run past the end because the
+    cumulative sum stops short of 1 is clamped to the last particle.
+    """
+    n = weights.shape[0]
+    c = weights[0]
+    i = 0
+    for j in range(n):
+        pos = (u + j) / n
+        while pos > c and i < n - 1:
+            i += 1
+            c += weights[i]
+        out[j] = i
+
+
+@njit(cache=True, nogil=True)
+def _weighted_w_stats(w_hat, weights, mean, std):
+    """Weighted mean and SD of each of the 8 W_hat entries over finite particles.
+    Returns False when no particle with positive weight is finite."""
+    n = w_hat.shape[0]
+    total = 0.0
+    for a in range(8):
+        mean[a] = 0.0
+        std[a] = 0.0
+    for i in range(n):
+        wi = weights[i]
+        if not (wi > 0.0):
+            continue
+        ok = True
+        for a in range(8):
+            if not np.isfinite(w_hat[i, a // 4, a % 4]):
+                ok = False
+        if not ok:
+            continue
+        total += wi
+        for a in range(8):
+            mean[a] += wi * w_hat[i, a // 4, a % 4]
+    if not (total > 0.0):
+        return False
+    for a in range(8):
+        mean[a] /= total
+    for i in range(n):
+        wi = weights[i]
+        if not (wi > 0.0):
+            continue
+        ok = True
+        for a in range(8):
+            if not np.isfinite(w_hat[i, a // 4, a % 4]):
+                ok = False
+        if not ok:
+            continue
+        for a in range(8):
+            dv = w_hat[i, a // 4, a % 4] - mean[a]
+            std[a] += wi * dv * dv
+    for a in range(8):
+        std[a] = np.sqrt(std[a] / total)
+    return True
+
+
+@njit(cache=True, nogil=True)
+def _resample(w_hat, s, d, z, logw, weights, idx, w_new, s_new, d_new, z_new, mean, std,
+              state, rough_h, rough_floor):
+    """Systematic resampling of the whole cloud, then roughening of W_hat (in place)."""
+    n = w_hat.shape[0]
+    normalized_weights(logw, weights)
+    _weighted_w_stats(w_hat, weights, mean, std)
+    systematic_indices(weights, uniform(state), idx)
+    for jn in range(n):
+        a_i = idx[jn]
+        for r in range(2):
+            for c in range(4):
+                w_new[jn, r, c] = w_hat[a_i, r, c]
+        for j in range(4):
+            s_new[jn, j] = s[a_i, j]
+            d_new[jn, j] = d[a_i, j]
+            z_new[jn, j] = z[a_i, j]
+    for jn in range(n):
+        for a in range(8):
+            sd_a = max(std[a], rough_floor)
+            w_hat[jn, a // 4, a % 4] = w_new[jn, a // 4, a % 4] + rough_h * sd_a * normal(state)
+        for j in range(4):
+            s[jn, j] = s_new[jn, j]
+            d[jn, j] = d_new[jn, j]
+            z[jn, j] = z_new[jn, j]
+        logw[jn] = 0.0
+
+
+@njit(cache=True, nogil=True)
+def _reseed(w_hat, s, d, z, logw, y, weights, mean, std, fallback_mean, reseed_std, state):
+    """Re-seed a degenerate cloud around the last estimate (see :func:`filter_trial`)."""
+    n = w_hat.shape[0]
+    normalized_weights(logw, weights)
+    if not _weighted_w_stats(w_hat, weights, mean, std):
+        for a in range(8):
+            mean[a] = fallback_mean[a]
+    for i in range(n):
+        for a in range(8):
+            w_hat[i, a // 4, a % 4] = mean[a] + reseed_std * normal(state)
+        for j in range(4):
+            z[i, j] = y[j]
+            if not np.isfinite(s[i, j]):
+                s[i, j] = 0.0
+            if not np.isfinite(d[i, j]):
+                d[i, j] = 0.0
+        logw[i] = 0.0
+
+
+@njit(cache=True, nogil=True)
+def _finite4(y):
+    return np.isfinite(y[0]) and np.isfinite(y[1]) and np.isfinite(y[2]) and np.isfinite(y[3])
+
+
+@njit(cache=True, nogil=True)
+def filter_trial(p, W, D, sigma_rad, z_obs, x_obs, steps, target, w_hat, logw, s, d, z,
+                 seed, trial_drift, resample_below, rough_h, rough_floor, reseed_std, fallback_mean):
+    """Run the filter over one trial's samples, in place on the cloud ``w_hat`` (N x 2 x 4)
+    and ``logw`` (N); ``s``, ``d``, ``z`` (N x 4) are work arrays, reset here (a trial starts
+    with s = d = 0, the authors' convention, and z at the first observation). At the trial's
+    start every W_hat entry takes a random step ``N(0, trial_drift^2)`` (artificial dynamics
+    for learning the filter does not see and for model error).
+
+    Marginalised (Rao-Blackwellised) particle filter: W_hat and d are sampled; the synergy
+    position z and command s, linear-Gaussian given them, are a Kalman filter per particle.
+    ``z`` and ``s`` hold each particle's Kalman means; the covariance, one 2 x 2 block
+    (z_j, s_j) per synergy, is shared by all particles because it is propagated with the
+    diagonal decay ``1 - dt eta (mu + D_j G_jj)`` of the command law, G = W_bar^T W_bar for the
+    cloud's mean W_bar at the trial start (cross-synergy coupling is left out of the covariance,
+    not out of the means).
+
+    Sample k: ``steps[k]`` Euler-Maruyama steps of :func:`core.model.synergy_step` (noise-free
+    command, perceptual noise on d), the command law seeing the cursor ``x_obs[k - 1]`` (the one
+    shown; ``x_obs[0]`` for k = 0); then observation ``z_obs[k] ~ N(z, sigma_rad^2 D)``
+    (observation 0 only places the cloud) weights each particle by its Kalman predictive density
+    and updates its means. A non-finite observation is skipped (counted as missing).
+
+    If no weight stays finite, the cloud is re-seeded around the last estimate
+    (``N(mean, reseed_std^2)`` per W_hat entry, ``fallback_mean`` (8) if the weighted mean is not
+    finite either; z at the observation; non-finite s, d set to 0). When the ESS falls below
+    ``resample_below`` (a count) the cloud is resampled systematically and W_hat roughened by
+    ``N(0, (rough_h * max(sd, rough_floor))^2)`` per entry, sd being the entry's weighted SD.
+
+    Returns ``(n_resampled, n_recovered, n_missing, min_ess)``.
+    """
+    n = w_hat.shape[0]
+    T = z_obs.shape[0]
+    dt = p[DT]
+    sq_dt = np.sqrt(dt)
+    sq_d = np.sqrt(D)
+    var_obs = np.empty(4)
+    q_s = np.empty(4)  # command noise variance per step
+    decay = np.empty(4)
+    weights = np.empty(n)
+    normalized_weights(logw, weights)
+    mean = np.empty(8)
+    std = np.empty(8)
+    _weighted_w_stats(w_hat, weights, mean, std)
+    for j in range(4):
+        var_obs[j] = sigma_rad * sigma_rad * D[j]
+        q_s[j] = p[SIGMA_U] * p[SIGMA_U] * dt * D[j]
+        g_jj = mean[j] * mean[j] + mean[4 + j] * mean[4 + j]
+        decay[j] = 1.0 - dt * p[ETA] * (p[MU] + D[j] * g_jj)
+    pzz = np.empty(4)
+    pzs = np.empty(4)
+    pss = np.empty(4)
+    gain_z = np.empty(4)
+    gain_s = np.empty(4)
+    inv_s = np.empty(4)
+    x_tmp = np.empty(2)
+    zero4 = np.zeros(4)
+    nu_q = np.empty(4)
+    ll = np.empty(n)
+    idx = np.empty(n, dtype=np.int64)
+    w_new = np.empty_like(w_hat)
+    s_new = np.empty_like(s)
+    d_new = np.empty_like(d)
+    z_new = np.empty_like(z)
+    state = np.empty(4, dtype=np.uint64)
+    n_res = 0
+    n_rec = 0
+    n_miss = 0
+    min_ess = np.inf
+    for k in range(T):
+        seed_state(sample_seed(seed, k), state)
+        if k == 0:
+            for j in range(4):
+                pzz[j] = var_obs[j]
+                pzs[j] = 0.0
+                pss[j] = 0.0
+            for i in range(n):
+                for j in range(4):
+                    s[i, j] = 0.0
+                    d[i, j] = 0.0
+                    z[i, j] = z_obs[0, j]
+                for a in range(8):
+                    w_hat[i, a // 4, a % 4] += trial_drift * normal(state)
+        kk = k - 1 if k > 0 else 0
+        for _ in range(steps[k]):
+            for i in range(n):
+                for j in range(4):
+                    nu_q[j] = sq_d[j] * normal(state)
+                for j in range(4):
+                    z[i, j] += dt * s[i, j]
+                x_tmp[0] = x_obs[kk, 0]
+                x_tmp[1] = x_obs[kk, 1]
+                synergy_step(p, W, D, x_tmp, w_hat[i], d[i], s[i], target, zero4, nu_q)
+            for j in range(4):
+                # P <- F P F^T + Q with F = [[1, dt], [0, decay]]
+                a_zz = pzz[j] + 2.0 * dt * pzs[j] + dt * dt * pss[j]
+                a_zs = decay[j] * (pzs[j] + dt * pss[j])
+                pss[j] = decay[j] * decay[j] * pss[j] + q_s[j]
+                pzz[j] = a_zz
+                pzs[j] = a_zs
+        if k == 0:
+            continue
+        if not _finite4(z_obs[k]):
+            n_miss += 1
+            continue
+        for j in range(4):
+            s_j = pzz[j] + var_obs[j]
+            inv_s[j] = 1.0 / s_j
+            gain_z[j] = pzz[j] / s_j
+            gain_s[j] = pzs[j] / s_j
+        best = -np.inf
+        for i in range(n):
+            acc = 0.0
+            for j in range(4):
+                r = z_obs[k, j] - z[i, j]
+                acc += r * r * inv_s[j]
+                z[i, j] += gain_z[j] * r
+                s[i, j] += gain_s[j] * r
+            v = logw[i] - 0.5 * acc
+            ll[i] = v
+            if v > best:
+                best = v
+        for j in range(4):
+            # P <- (I - K H) P
+            n_ss = pss[j] - gain_s[j] * pzs[j]
+            n_zs = (1.0 - gain_z[j]) * pzs[j]
+            pzz[j] = (1.0 - gain_z[j]) * pzz[j]
+            pzs[j] = n_zs
+            pss[j] = n_ss
+        if not np.isfinite(best):
+            # degenerate: every weight is zero or NaN
+            n_rec += 1
+            _reseed(w_hat, s, d, z, logw, z_obs[k], weights, mean, std, fallback_mean, reseed_std, state)
+            continue
+        for i in range(n):
+            logw[i] = ll[i] - best
+        e = ess_of(logw)
+        if e < min_ess:
+            min_ess = e
+        if e < resample_below:
+            n_res += 1
+            _resample(w_hat, s, d, z, logw, weights, idx, w_new, s_new, d_new, z_new, mean, std,
+                      state, rough_h, rough_floor)
+    return n_res, n_rec, n_miss, min_ess
+
+
+def fme_cloud(w_hat, W, D, rrt, c_norm, out):
+    """FME of every particle into ``out`` (N): ``||C - W_hat Phi||_2 / ||C||_2``.
+
+    With ``C = W Phi + R`` where the rows of ``R`` are orthogonal to those of Phi,
+    ``(C - W_hat Phi)(C - W_hat Phi)^T = (W - W_hat) diag(D) (W - W_hat)^T + R R^T``;
+    ``rrt`` is ``R R^T`` (2 x 2, zero for a calibration where C = W Phi exactly).
+    """
+    for i in range(w_hat.shape[0]):
+        m00 = rrt[0, 0]
+        m01 = rrt[0, 1]
+        m11 = rrt[1, 1]
+        for j in range(4):
+            a0 = W[0, j] - w_hat[i, 0, j]
+            a1 = W[1, j] - w_hat[i, 1, j]
+            m00 += a0 * a0 * D[j]
+            m01 += a0 * a1 * D[j]
+            m11 += a1 * a1 * D[j]
+        half_tr = 0.5 * (m00 + m11)
+        disc = np.sqrt(max(0.25 * (m00 - m11) ** 2 + m01 * m01, 0.0))
+        out[i] = np.sqrt(max(half_tr + disc, 0.0)) / c_norm
