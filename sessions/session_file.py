@@ -1,5 +1,8 @@
 """The HDF5 session file (layout in docs/session-file.md), written as the session runs.
 
+Integrity: every appendable numeric dataset carries a Fletcher-32 checksum per chunk, so bytes damaged
+on disk are reported as such instead of being read back as numbers.
+
 Crash safety: the file is created with every dataset it will ever hold (chunked, resizable
 along the first axis), then switched to HDF5's single-writer/multiple-reader (SWMR) mode, in
 which the library orders its metadata writes so that the file on disk is always consistent.
@@ -85,7 +88,7 @@ class SessionWriter:
         for name, (dtype, row) in appendable(n_joints).items():
             chunk_rows = 4096 if name.startswith("stream/") else 256
             f.create_dataset(name, shape=(0, *row), maxshape=(None, *row), dtype=dtype,
-                             chunks=(chunk_rows, *row))
+                             chunks=(chunk_rows, *row), fletcher32=dtype is not STR)
         for name, (dtype, shape) in {**fixed(n_joints), **(extra_fixed or {})}.items():
             f.create_dataset(name, shape=shape, dtype=dtype, fillvalue=np.nan)
         f.swmr_mode = True
@@ -144,13 +147,22 @@ class SessionData:
 
 
 def _open(path: Path) -> h5py.File:
+    """Open read-only. A file whose writer is running or was killed is marked "open for
+    write" and must be read in SWMR mode; any other file is opened normally, because SWMR
+    readers retry unreadable metadata for a long time, which would hang on a damaged file."""
     if not path.exists():
         raise SessionFileError(f"session file {path} does not exist")
     try:
-        return h5py.File(path, "r", swmr=True)
+        return h5py.File(path, "r")
     except (OSError, RuntimeError) as exc:  # h5py raises both for damaged superblocks
-        raise SessionFileError(f"{path} is not a readable HDF5 file ({exc}); it may be "
-                               "truncated or overwritten, check the copy on the recording machine") from None
+        first = exc
+    if "already open for write" in str(first) or "locking" in str(first):
+        try:
+            return h5py.File(path, "r", swmr=True)
+        except (OSError, RuntimeError) as exc:
+            first = exc
+    raise SessionFileError(f"{path} is not a readable HDF5 file ({first}); it may be truncated "
+                           "or overwritten, check the copy on the recording machine") from None
 
 
 def read_session(path: str | Path) -> SessionData:
@@ -160,33 +172,59 @@ def read_session(path: str | Path) -> SessionData:
     """
     path = Path(path)
     with _open(path) as f:
-        attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+        attrs, problems = {}, []
+        try:
+            names = list(f.attrs.keys())
+        except (OSError, RuntimeError, KeyError) as exc:
+            raise SessionFileError(f"{path}: the root attributes cannot be read ({exc}); the file "
+                                   "is damaged beyond repair by this tool") from None
+        for k in names:
+            try:
+                v = f.attrs[k]
+            except (OSError, RuntimeError, KeyError) as exc:
+                problems.append(f"root attribute {k} cannot be read ({exc})")
+                continue
+            attrs[k] = v.decode() if isinstance(v, bytes) else v
         if attrs.get("format") != FORMAT:
+            if "format" not in attrs and problems:
+                raise SessionFileError(f"{path}: damaged, its format attribute cannot be read")
             raise SessionFileError(f"{path} is HDF5 but not a Curriculum Console session file "
                                    f"(format attribute {attrs.get('format')!r})")
-        data = SessionData(path, attrs)
-        for group in f:
-            node = f[group]
-            if not isinstance(node, h5py.Group):
-                continue
-            table = {}
-            for col, ds in node.items():
-                try:
-                    value = ds[()]
-                except Exception as exc:  # noqa: BLE001 - report any unreadable dataset
-                    data.problems.append(f"{group}/{col} cannot be read ({exc})")
-                    continue
-                if ds.maxshape and ds.maxshape[0] is None:
-                    if ds.dtype == STR:
-                        value = np.array([v.decode() if isinstance(v, bytes) else v for v in value],
-                                         dtype=object)
-                    table[col] = value
-                else:
-                    data.fixed[f"{group}/{col}"] = value
-            if table:
-                n = min(len(v) for v in table.values())
-                if any(len(v) != n for v in table.values()):
-                    data.problems.append(f"/{group} columns have unequal lengths (a flush was cut "
-                                         f"off); {n} complete rows kept")
-                data.tables[group] = {k: v[:n] for k, v in table.items()}
+        data = SessionData(path, attrs, problems=problems)
+        try:
+            groups = list(f)
+        except (OSError, RuntimeError, KeyError) as exc:
+            data.problems.append(f"the file's groups cannot be listed ({exc})")
+            groups = []
+        for group in groups:
+            try:
+                _read_group(f[group], group, data)
+            except (OSError, RuntimeError, KeyError, ValueError) as exc:
+                data.problems.append(f"/{group} cannot be read ({exc})")
     return data
+
+
+def _read_group(node, group: str, data: SessionData) -> None:
+    """Read one group's columns into ``data``, cutting appendable columns to equal length."""
+    if not isinstance(node, h5py.Group):
+        return
+    table = {}
+    for col in list(node):
+        try:
+            ds = node[col]
+            value = ds[()]
+        except Exception as exc:  # noqa: BLE001 - report any unreadable dataset
+            data.problems.append(f"{group}/{col} cannot be read ({exc})")
+            continue
+        if ds.maxshape and ds.maxshape[0] is None:
+            if ds.dtype == STR:
+                value = np.array([v.decode() if isinstance(v, bytes) else v for v in value], dtype=object)
+            table[col] = value
+        else:
+            data.fixed[f"{group}/{col}"] = value
+    if table:
+        n = min(len(v) for v in table.values())
+        if any(len(v) != n for v in table.values()):
+            data.problems.append(f"/{group} columns have unequal lengths (a flush was cut "
+                                 f"off); {n} complete rows kept")
+        data.tables[group] = {k: v[:n] for k, v in table.items()}
