@@ -87,11 +87,12 @@ SCHEMA = {
 OPEN_TABLES = ("curriculum.settings", "estimator", "glove.dk1", "glove.replay")
 
 
-def _flatten(d, prefix=""):
+def flatten(d, prefix=""):
+    """Yield (dotted key, value) pairs of a nested mapping; open tables stay whole."""
     for k, v in d.items():
         key = f"{prefix}{k}"
         if isinstance(v, dict) and not any(key == t for t in OPEN_TABLES):
-            yield from _flatten(v, key + ".")
+            yield from flatten(v, key + ".")
         else:
             yield key, v
 
@@ -123,7 +124,7 @@ class SessionConfig:
 def resolve(overrides: dict | None = None, source: str = "config") -> SessionConfig:
     """Defaults overlaid with ``overrides`` (nested or dotted keys), then validated."""
     data = _read_defaults()
-    for key, value in _flatten(overrides or {}):
+    for key, value in flatten(overrides or {}):
         if key not in SCHEMA and not any(key.startswith(t + ".") or key == t for t in OPEN_TABLES):
             raise ConfigError(f"{source}: unknown key '{key}' (known: {', '.join(SCHEMA)})")
         _set(data, key, copy.deepcopy(value))
@@ -152,6 +153,6 @@ def load(path: str | Path, overrides: dict | None = None) -> SessionConfig:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"config file {path} is not valid TOML: {exc}") from None
-    for key, value in _flatten(overrides or {}):
+    for key, value in flatten(overrides or {}):
         _set(data, key, value)
     return resolve(data, source=str(path))

@@ -61,8 +61,14 @@ def _config_of(path):
         raise ConfigError(f"{path} holds no readable configuration ({exc})") from None
 
 
-def run(args) -> int:
+def _resolved(args):
     from sessions import config as cfg
+
+    overrides = overrides_from_args(args)
+    return cfg.load(args.config, overrides) if args.config else cfg.resolve(overrides)
+
+
+def run(args) -> int:
     from sessions.estimation import make_estimator
     from sessions.simulate import build_simulated
 
@@ -80,6 +86,13 @@ def run(args) -> int:
                       f"RE {summary.re:.3f}, SoT {summary.sot:.3f}", flush=True)
 
     t0 = time.perf_counter()
+    from sessions.warmup import warm_up
+
+    if not args.quiet:
+        print("compiling numerical kernels (cached after the first run)...", flush=True)
+    warm = warm_up(_config_of(args.resume) if args.resume else _resolved(args))
+    if not args.quiet:
+        print(f"  ready in {warm:.1f} s", flush=True)
     if args.resume:
         from sessions.resume import resume_simulated
 
@@ -92,8 +105,7 @@ def run(args) -> int:
         session = resume_simulated(args.resume, out, estimator=make_estimator(config),
                                    listeners=(progress,))
     else:
-        overrides = overrides_from_args(args)
-        config = cfg.load(args.config, overrides) if args.config else cfg.resolve(overrides)
+        config = _resolved(args)
         session = build_simulated(config, out, estimator=make_estimator(config), listeners=(progress,))
     status = session.runner.run()
     wall = time.perf_counter() - t0

@@ -1,0 +1,33 @@
+"""Compiling the numba kernels at start-up, never for the first time inside a trial.
+
+The kernels are ``cache=True``: after the first run this mostly loads them from disk. The
+surest way to touch every kernel a session uses (participant model, game rules, the estimator
+and the curriculum's planner) is to run what a session runs: one tiny simulated session with
+the same curriculum and estimator, on the virtual clock, without a file.
+"""
+from __future__ import annotations
+
+import time
+
+from sessions import config as cfg
+from sessions.config import SessionConfig
+from sessions.estimation import make_estimator
+from sessions.simulate import build_simulated
+
+#: The tiny session: 1 trial after a short familiarization (calibration as configured).
+WARMUP_OVERRIDES = {"protocol.blocks": 1, "protocol.trials_per_block": 1,
+                    "protocol.familiarization_s": 0.5, "glove.realtime": False,
+                    "glove.source": "simulated"}
+
+
+def warm_up(config: SessionConfig) -> float:
+    """Run the tiny session with ``config``'s curriculum, model and estimator; returns seconds."""
+    t = time.perf_counter()
+    tiny = cfg.resolve({**dict(cfg.flatten(config.data)), **WARMUP_OVERRIDES}, source="warm-up")
+    build_simulated(tiny, None, estimator=make_estimator(tiny)).runner.run()
+    return time.perf_counter() - t
+
+
+def warm_up_curriculum(name: str) -> float:
+    """Warm up with the default configuration and curriculum ``name``."""
+    return warm_up(cfg.resolve({"session.curriculum": name}, source="warm-up"))
