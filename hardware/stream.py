@@ -61,11 +61,6 @@ class StreamMonitor:
             while self._recent[0] < t - self.window_s:
                 self._recent.popleft()
 
-    @property
-    def last_t(self) -> float | None:
-        """Stamp of the latest frame (seconds), None before the first."""
-        return self._last_t
-
     def figures(self, now: float | None = None) -> StreamFigures:
         """Figures at ``now`` (default: the latest frame's stamp).
 
@@ -116,11 +111,6 @@ class FrameBuffer:
             if self._failure is None:
                 self._failure = error
             self._cond.notify_all()
-
-    @property
-    def failed(self) -> bool:
-        """True after ``fail`` until ``clear_failure``."""
-        return self._failure is not None
 
     def clear_failure(self) -> None:
         """Accept frames as a live stream again (after a successful reconnect)."""
