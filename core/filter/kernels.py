@@ -1,19 +1,21 @@
 """numba kernels of the particle filter (``cache=True, nogil=True``; no fastmath).
 
-State of particle i (synergy reduction of the HML model, see :mod:`core.model`):
-``w_hat[i]`` (2 x 4), the synergy command ``s[i]`` (4, rad/s along each synergy), the synergy
-velocity filter ``d[i]`` (4) and the synergy position ``z[i] = Phi q`` (4, rad). The cursor is
-an input, not a state: every particle's command law sees the cursor shown to the participant.
+The filter is marginalised (Rao-Blackwellised): particle i samples the learner's estimate
+``w_hat[i]`` (2 x 4) and the synergy velocity filter ``d[i]`` (4); given them the synergy
+position ``z = Phi q`` (4, rad) and command ``s = Phi u`` (4, rad/s) are linear-Gaussian, and a
+Kalman filter per particle carries their means ``z[i]``, ``s[i]`` (see :func:`filter_trial`).
+The cursor is an input, not a state: every particle's command law sees the cursor shown to
+the participant.
 
 Observation: ``z_obs = Phi q_glove`` with independent glove noise of SD ``sigma_rad`` per joint,
 so ``z_obs ~ N(z, sigma_rad^2 diag(D))`` (the rows of Phi are orthogonal).
 
 Randomness: the draws of sample k of a trial come from :mod:`core.filter.random` seeded with
-:func:`sample_seed` ``(seed, k)``, in this fixed order: at sample 0 only, per particle the
-initial ``z`` jitter (4) and the trial's drift of W_hat (8), the process noise (per model step N x 8: 4 command, 4 velocity filter), the re-seed
-draws when the cloud degenerated (N x 8), the resampling uniform and the roughening draws (N x 8)
-when resampling. :func:`sample_noise` returns exactly these draws, so the NumPy oracle in the
-tests runs on the same noise. A trial therefore repeats for a seed whichever thread runs it.
+:func:`sample_seed` ``(seed, k)``, in this fixed order: at sample 0 only the trial's drift of
+W_hat (N x 8); per model step the perceptual noise of d (N x 4); the re-seed draws when the cloud
+degenerated (N x 8); the resampling uniform and the roughening draws (N x 8) when resampling.
+:func:`sample_noise` returns exactly these draws, so the NumPy oracle in the tests runs on the
+same noise, and a trial repeats for a seed whichever thread runs it.
 """
 from __future__ import annotations
 
@@ -22,9 +24,6 @@ from numba import njit
 
 from core.filter.random import fill_normal, normal, seed_state, uniform
 from core.model import DT, ETA, MU, SIGMA_U, synergy_step
-
-#: Flags returned by :func:`filter_trial` (bit mask).
-RECOVERED = 1  #: the cloud degenerated at least once and was re-seeded
 
 
 @njit(cache=True, nogil=True)
@@ -40,16 +39,16 @@ def sample_seed(seed, k):
 def sample_noise(seed, k, n, n_steps, degenerate, resample):
     """The draws :func:`filter_trial` makes at sample ``k`` (see the module docstring).
 
-    Returns ``(init (n x 12), process (n_steps x n x 8), reseed (n x 8), u, rough (n x 8))``;
-    ``init`` is drawn only at k = 0, ``reseed`` only when ``degenerate``, ``u`` and ``rough``
+    Returns ``(drift (n x 8), process (n_steps x n x 4), reseed (n x 8), u, rough (n x 8))``;
+    ``drift`` is drawn only at k = 0, ``reseed`` only when ``degenerate``, ``u`` and ``rough``
     only when ``resample`` (otherwise zeros / NaN).
     """
     state = np.empty(4, dtype=np.uint64)
     seed_state(sample_seed(seed, k), state)
-    init = np.zeros((n, 12))
+    drift = np.zeros((n, 8))
     if k == 0:
-        fill_normal(state, init)
-    process = np.empty((n_steps, n, 8))
+        fill_normal(state, drift)
+    process = np.empty((n_steps, n, 4))
     fill_normal(state, process)
     reseed = np.zeros((n, 8))
     if degenerate:
@@ -59,7 +58,7 @@ def sample_noise(seed, k, n, n_steps, degenerate, resample):
     if resample:
         u = uniform(state)
         fill_normal(state, rough)
-    return init, process, reseed, u, rough
+    return drift, process, reseed, u, rough
 
 
 @njit(cache=True, nogil=True)
@@ -187,21 +186,26 @@ def _resample(w_hat, s, d, z, logw, weights, idx, w_new, s_new, d_new, z_new, me
 
 
 @njit(cache=True, nogil=True)
-def _reseed(w_hat, s, d, z, logw, y, weights, mean, std, fallback_mean, reseed_std, state):
-    """Re-seed a degenerate cloud around the last estimate (see :func:`filter_trial`)."""
+def _reseed(w_hat, s, d, z, logw, y, weights, mean, std, fallback_mean, reseed_std, state,
+            use_fallback):
+    """Re-seed a degenerate cloud around the last estimate (see :func:`filter_trial`), or
+    around ``fallback_mean`` when ``use_fallback`` or that estimate is not finite; non-finite z
+    are placed at the observation ``y``, non-finite s and d at 0 (all of them with
+    ``use_fallback``: a full restart of the trial's state)."""
     n = w_hat.shape[0]
     normalized_weights(logw, weights)
-    if not _weighted_w_stats(w_hat, weights, mean, std):
+    if use_fallback or not _weighted_w_stats(w_hat, weights, mean, std):
         for a in range(8):
             mean[a] = fallback_mean[a]
     for i in range(n):
         for a in range(8):
             w_hat[i, a // 4, a % 4] = mean[a] + reseed_std * normal(state)
         for j in range(4):
-            z[i, j] = y[j]
-            if not np.isfinite(s[i, j]):
+            if use_fallback or not np.isfinite(z[i, j]):
+                z[i, j] = y[j]
+            if use_fallback or not np.isfinite(s[i, j]):
                 s[i, j] = 0.0
-            if not np.isfinite(d[i, j]):
+            if use_fallback or not np.isfinite(d[i, j]):
                 d[i, j] = 0.0
         logw[i] = 0.0
 
@@ -225,8 +229,8 @@ def filter_trial(p, W, D, sigma_rad, z_obs, x_obs, steps, target, w_hat, logw, s
     ``z`` and ``s`` hold each particle's Kalman means; the covariance, one 2 x 2 block
     (z_j, s_j) per synergy, is shared by all particles because it is propagated with the
     diagonal decay ``1 - dt eta (mu + D_j G_jj)`` of the command law, G = W_bar^T W_bar for the
-    cloud's mean W_bar at the trial start (cross-synergy coupling is left out of the covariance,
-    not out of the means).
+    cloud's mean W_bar at the trial start, clipped to [0, 1] (cross-synergy coupling is left out
+    of the covariance, not out of the means).
 
     Sample k: ``steps[k]`` Euler-Maruyama steps of :func:`core.model.synergy_step` (noise-free
     command, perceptual noise on d), the command law seeing the cursor ``x_obs[k - 1]`` (the one
@@ -234,9 +238,11 @@ def filter_trial(p, W, D, sigma_rad, z_obs, x_obs, steps, target, w_hat, logw, s
     (observation 0 only places the cloud) weights each particle by its Kalman predictive density
     and updates its means. A non-finite observation is skipped (counted as missing).
 
-    If no weight stays finite, the cloud is re-seeded around the last estimate
-    (``N(mean, reseed_std^2)`` per W_hat entry, ``fallback_mean`` (8) if the weighted mean is not
-    finite either; z at the observation; non-finite s, d set to 0). When the ESS falls below
+    If no weight stays finite, the observation is not used and the cloud is re-seeded around
+    the last estimate (``N(mean, reseed_std^2)`` per W_hat entry; around ``fallback_mean`` (8)
+    if that mean is not finite; non-finite z set to the observation, s and d to 0). If the
+    re-seeded cloud degenerates again at the next observation, it restarts from
+    ``fallback_mean`` with z at the observation and s = d = 0. When the ESS falls below
     ``resample_below`` (a count) the cloud is resampled systematically and W_hat roughened by
     ``N(0, (rough_h * max(sd, rough_floor))^2)`` per entry, sd being the entry's weighted SD.
 
@@ -260,6 +266,9 @@ def filter_trial(p, W, D, sigma_rad, z_obs, x_obs, steps, target, w_hat, logw, s
         q_s[j] = p[SIGMA_U] * p[SIGMA_U] * dt * D[j]
         g_jj = mean[j] * mean[j] + mean[4 + j] * mean[4 + j]
         decay[j] = 1.0 - dt * p[ETA] * (p[MU] + D[j] * g_jj)
+        if not (decay[j] >= 0.0):  # also NaN: a cloud the Euler step cannot integrate
+            decay[j] = 0.0
+        decay[j] = min(decay[j], 1.0)
     pzz = np.empty(4)
     pzs = np.empty(4)
     pss = np.empty(4)
@@ -280,6 +289,7 @@ def filter_trial(p, W, D, sigma_rad, z_obs, x_obs, steps, target, w_hat, logw, s
     n_rec = 0
     n_miss = 0
     min_ess = np.inf
+    just_reseeded = False
     for k in range(T):
         seed_state(sample_seed(seed, k), state)
         if k == 0:
@@ -327,12 +337,24 @@ def filter_trial(p, W, D, sigma_rad, z_obs, x_obs, steps, target, w_hat, logw, s
             for j in range(4):
                 r = z_obs[k, j] - z[i, j]
                 acc += r * r * inv_s[j]
-                z[i, j] += gain_z[j] * r
-                s[i, j] += gain_s[j] * r
             v = logw[i] - 0.5 * acc
             ll[i] = v
             if v > best:
                 best = v
+        if not np.isfinite(best):
+            # degenerate: every weight is zero or NaN; the observation is not used
+            n_rec += 1
+            _reseed(w_hat, s, d, z, logw, z_obs[k], weights, mean, std, fallback_mean, reseed_std,
+                    state, just_reseeded)
+            just_reseeded = True
+            continue
+        just_reseeded = False
+        for i in range(n):
+            logw[i] = ll[i] - best
+            for j in range(4):
+                r = z_obs[k, j] - z[i, j]
+                z[i, j] += gain_z[j] * r
+                s[i, j] += gain_s[j] * r
         for j in range(4):
             # P <- (I - K H) P
             n_ss = pss[j] - gain_s[j] * pzs[j]
@@ -340,13 +362,6 @@ def filter_trial(p, W, D, sigma_rad, z_obs, x_obs, steps, target, w_hat, logw, s
             pzz[j] = (1.0 - gain_z[j]) * pzz[j]
             pzs[j] = n_zs
             pss[j] = n_ss
-        if not np.isfinite(best):
-            # degenerate: every weight is zero or NaN
-            n_rec += 1
-            _reseed(w_hat, s, d, z, logw, z_obs[k], weights, mean, std, fallback_mean, reseed_std, state)
-            continue
-        for i in range(n):
-            logw[i] = ll[i] - best
         e = ess_of(logw)
         if e < min_ess:
             min_ess = e

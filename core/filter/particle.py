@@ -1,16 +1,21 @@
 """The particle filter that estimates the learner's skill W_hat from the glove stream.
 
-Model (paper Sec. 3.2, in the synergy reduction of :mod:`core.model`): each particle carries
-W_hat (2 x 4) and, within a trial, the synergy command s, the velocity filter d and the synergy
-position z = Phi q (4 each). Its prediction is :func:`core.model.synergy_step` with the model's
-process noise, one step per 100 Hz sample; the cursor that enters the command law is the one
-shown to the participant. The observation is z = Phi q of the measured joint angles with glove
-noise ``sigma_rad`` per joint, i.e. N(z, sigma_rad^2 diag(Phi Phi^T)); the cursor is
-x = C q + offset, a function of the same angles, so weighting it as well would count the same
-glove noise twice (docs/estimation.md). Weights are kept as logs; the cloud is resampled
+Model (paper Sec. 3.2, in the synergy reduction of :mod:`core.model`): the HML dynamics, one
+Euler-Maruyama step per 100 Hz sample, with the model's process noise; the cursor that enters
+the command law is the one shown to the participant. Observation: z = Phi q of the measured
+joint angles with glove noise ``sigma_rad`` per joint, i.e. N(z, sigma_rad^2 diag(Phi Phi^T)).
+The cursor x = C q + offset is a function of the same angles, so weighting it as well would
+count the same glove noise twice (docs/estimation.md).
+
+The filter is marginalised: particles sample W_hat and the velocity filter d; z and the command
+s are linear-Gaussian given them and are Kalman-filtered per particle (:mod:`core.filter.kernels`).
+A plain bootstrap filter over the whole state resamples at nearly every sample because each
+4-D observation pins the command better than the cloud does, and the near-static W_hat then
+collapses onto one ancestor within a trial (measured: a 90 % band 0.001 wide against an error
+of 0.01-0.04); marginalising removes that. Weights are kept as logs; the cloud is resampled
 systematically when the ESS drops below a fraction of N, W_hat is roughened after each
-resampling, and a cloud whose weights all become zero or NaN is re-seeded around the last
-estimate (reported in :attr:`FilterEstimate.recovered`).
+resampling and takes a small random step per trial, and a cloud whose weights all become zero
+or NaN is re-seeded around the last estimate (reported in :attr:`FilterEstimate.recovered`).
 
 This module is pure numerics: it takes arrays, not session objects. The runner's adapter is
 :mod:`sessions.estimation`.
@@ -188,12 +193,11 @@ class ParticleFilter:
         with self._lock:
             w_hat = self._w_hat.copy()
             logw = self._logw.copy()
-            fallback = self._last.w_hat_mean.reshape(8).copy()
         st = self.settings
         stats = filter_trial(self._p, self.W, self.D, st.sigma_rad, z_obs, x, steps,
                              np.asarray(target, dtype=float), w_hat, logw, self._s, self._d, self._z,
                              np.uint64(trial_seed(self.seed, trial)), st.trial_drift, st.resample_below * st.n_particles,
-                             st.roughening, st.roughening_floor, st.reseed_std, fallback)
+                             st.roughening, st.roughening_floor, st.reseed_std, self.w_hat0.reshape(8))
         est = self._summarise(trial, w_hat, logw, (ess_of(logw), *stats))
         with self._lock:
             self._w_hat = w_hat

@@ -1,0 +1,247 @@
+"""The particle filter: its generator, resampling, FME, repeatability, threads, checkpoints and
+whether it tracks a learner (numbers checked against independent computations)."""
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from core.errors import EstimatorError
+from core.filter import FilterSettings, ParticleFilter
+from core.filter.kernels import fme_cloud, systematic_indices
+from core.filter.particle import sample_steps, weighted_quantile
+from core.filter.random import fill_normal, seed_state, uniform
+from core.model import HMLParams, fme, joint_step
+
+PARAMS = HMLParams(0.5, 3.17414901, 2.45812435, 1.30978218, 0.87637697, 0.13695541)
+W_HAT0 = 1e-4 * np.array([[0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+
+
+def draws(seed, n):
+    state = np.empty(4, dtype=np.uint64)
+    seed_state(seed, state)
+    out = np.empty(n)
+    fill_normal(state, out)
+    return out
+
+
+def test_ziggurat_draws_are_standard_normal_including_the_tail():
+    x = draws(7, 2_000_000)
+    assert abs(x.mean()) < 0.003 and abs(x.var() - 1) < 0.005
+    assert stats.kstest(x[:200_000], "norm").pvalue > 1e-3
+    # the tail beyond the base layer (r = 3.654) has its own branch in the sampler
+    expected = 2 * stats.norm.sf(3.6541528853610088) * len(x)
+    observed = np.sum(np.abs(x) > 3.6541528853610088)
+    assert abs(observed - expected) < 5 * np.sqrt(expected)
+    expected45 = 2 * stats.norm.sf(4.5) * len(x)
+    assert abs(np.sum(np.abs(x) > 4.5) - expected45) < 5 * np.sqrt(expected45) + 1
+
+
+def test_generator_repeats_for_a_seed_and_uniforms_are_uniform():
+    np.testing.assert_array_equal(draws(3, 100), draws(3, 100))
+    assert not np.array_equal(draws(3, 100), draws(4, 100))
+    state = np.empty(4, dtype=np.uint64)
+    seed_state(5, state)
+    u = np.array([uniform(state) for _ in range(50_000)])
+    assert u.min() >= 0 and u.max() < 1
+    assert stats.kstest(u, "uniform").pvalue > 1e-3
+
+
+def test_systematic_resampling_against_searchsorted_and_clamped_at_the_end():
+    rng = np.random.default_rng(0)
+    for n in (1, 7, 500):
+        w = rng.random(n) ** 3
+        w /= w.sum()
+        u = rng.random()
+        out = np.empty(n, dtype=np.int64)
+        systematic_indices(w, u, out)
+        ref = np.minimum(np.searchsorted(np.cumsum(w), (u + np.arange(n)) / n, side="left"), n - 1)
+        np.testing.assert_array_equal(out, ref)
+        counts = np.bincount(out, minlength=n)
+        assert np.all(counts >= np.floor(n * w) - 1) and np.all(counts <= np.ceil(n * w) + 1)
+    # cumulative weights stopping short of 1 (round-off) must not index past the end
+    w = np.full(10, 0.1 * (1 - 1e-9))
+    out = np.empty(10, dtype=np.int64)
+    systematic_indices(w, 1 - 1e-12, out)
+    assert out.max() == 9 and np.all(np.diff(out) >= 0)
+
+
+@pytest.mark.parametrize("residual", [False, True])
+def test_fme_of_the_cloud_equals_the_matrix_definition(residual):
+    rng = np.random.default_rng(1)
+    phi = np.linalg.qr(rng.standard_normal((20, 4)))[0].T * np.array([[4.0], [2.9], [1.8], [1.3]])
+    W = rng.standard_normal((2, 4))
+    C = W @ phi
+    if residual:  # like the real data: C is not exactly W Phi; W = C pinv(Phi)
+        C = C + 0.5 * rng.standard_normal((2, 20))
+        W = C @ np.linalg.pinv(phi)
+    w_hat = rng.standard_normal((6, 2, 4))
+    D = np.einsum("ij,ij->i", phi, phi)
+    R = C - W @ phi
+    out = np.empty(6)
+    fme_cloud(w_hat, W, D, R @ R.T, np.linalg.norm(C, 2), out)
+    np.testing.assert_allclose(out, [fme(C, w, phi) for w in w_hat], rtol=1e-10)
+
+
+def test_weighted_quantile_and_sample_steps():
+    v = np.array([3.0, 1.0, 2.0, 4.0])
+    w = np.array([0.1, 0.4, 0.1, 0.4])
+    assert weighted_quantile(v, w, 0.05) == 1.0
+    assert weighted_quantile(v, w, 0.5) == 2.0  # cumulative 0.4, 0.5, 0.6, 1.0
+    assert weighted_quantile(v, w, 0.95) == 4.0
+    t = np.array([0.0, 0.01, 0.01, 0.05, 0.06, 2.0])
+    np.testing.assert_array_equal(sample_steps(t, 0.01, 50), [1, 1, 0, 4, 1, 50])
+
+
+def simulated_session(n_trials, seed=0):
+    """A learner in joint space (the simulated participant's kernel) on a synthetic mapping,
+    with glove noise: list of (t, q, x, target) per trial and the true FME after each."""
+    rng = np.random.default_rng(seed)
+    n = 20
+    phi = np.linalg.qr(rng.standard_normal((n, 4)))[0].T * np.sqrt([[15.6], [8.4], [3.1], [1.6]])
+    W = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
+    C = W @ phi
+    targets = np.array([[0.5, 4.5], [2.5, 0.5], [2.5, 2.5], [4.5, 4.5]])
+    p = PARAMS.as_array()
+    q = np.zeros(n)
+    x = np.array([2.5, 2.5])
+    w_hat = W_HAT0.copy()
+    trials, truth = [], []
+    tk = 0
+    for j in range(n_trials):
+        target = targets[rng.integers(4)]
+        u, dq = np.zeros(n), np.zeros(n)
+        T = 250
+        qs, xs, ts = np.empty((T, n)), np.empty((T, 2)), np.empty(T)
+        for k in range(T):
+            xi = rng.standard_normal(2 * n)
+            joint_step(p, C, phi, W, x, w_hat, dq, u, q, target, xi[:n], xi[n:])
+            qs[k] = q + 0.003 * rng.standard_normal(n)
+            xs[k] = C @ qs[k] + 2.5
+            ts[k] = tk * 0.01
+            tk += 1
+        trials.append((ts, qs, xs, target))
+        truth.append(fme(C, w_hat, phi))
+    return phi, W, C, trials, np.array(truth)
+
+
+@pytest.fixture(scope="module")
+def session():
+    return simulated_session(40)
+
+
+def run_filter(session, n=300, seed=5, trials=None, settings=None):
+    phi, W, C, data, _ = session
+    pf = ParticleFilter(PARAMS, W_HAT0, phi, W, C, settings or FilterSettings(n_particles=n), seed=seed)
+    ests = [pf.update(k, *data[k]) for k in range(trials or len(data))]
+    return pf, ests
+
+
+def test_filter_tracks_the_learners_fme_and_its_band_covers_it(session):
+    truth = session[4]
+    _, ests = run_filter(session)
+    mean = np.array([e.fme_mean for e in ests])
+    lo = np.array([e.fme_lo for e in ests])
+    hi = np.array([e.fme_hi for e in ests])
+    assert truth[0] - truth[-1] > 0.2, "the learner must learn for the test to mean something"
+    assert np.sqrt(np.mean((mean - truth) ** 2)) < 0.05
+    assert np.mean((truth >= lo) & (truth <= hi)) >= 0.6
+    assert np.all(lo <= mean) and np.all(mean <= hi)
+    assert all(1 <= e.ess <= 300 for e in ests)
+
+
+def test_filter_repeats_for_a_seed_in_any_thread(session):
+    _, a = run_filter(session, trials=3)
+    box = {}
+    th = threading.Thread(target=lambda: box.setdefault("r", run_filter(session, trials=3)[1]))
+    th.start()
+    th.join()
+    _, c = run_filter(session, trials=3, seed=6)
+    for x, y in zip(a, box["r"]):
+        np.testing.assert_array_equal(x.w_hat_mean, y.w_hat_mean)
+    assert not np.array_equal(a[-1].w_hat_mean, c[-1].w_hat_mean)
+
+
+def test_restored_checkpoint_continues_exactly(session):
+    pf, full = run_filter(session, trials=6)
+    pf3, _ = run_filter(session, trials=3)
+    state = pf3.checkpoint()
+    phi, W, C, data, _ = session
+    fresh = ParticleFilter(PARAMS, W_HAT0, phi, W, C, FilterSettings(n_particles=300), seed=5)
+    fresh.restore(state)
+    assert fresh.trials_done == 3
+    rest = [fresh.update(k, *data[k]) for k in range(3, 6)]
+    np.testing.assert_array_equal(rest[-1].w_hat_mean, full[-1].w_hat_mean)
+    assert rest[-1].fme_hi == full[-1].fme_hi
+
+
+def test_bad_checkpoints_and_inputs_raise_our_errors(session):
+    pf, _ = run_filter(session, trials=1)
+    state = pf.checkpoint()
+    phi, W, C, data, _ = session
+    other = ParticleFilter(PARAMS, W_HAT0, phi, W, C, FilterSettings(n_particles=10), seed=5)
+    with pytest.raises(EstimatorError, match="same \\[estimator\\] settings"):
+        other.restore(state)
+    bad = dict(state, w_hat=np.full_like(state["w_hat"], np.nan))
+    with pytest.raises(EstimatorError, match="damaged"):
+        pf.restore(bad)
+    with pytest.raises(EstimatorError, match="expected"):
+        pf.update(1, data[1][0], data[1][1][:, :5], data[1][2], data[1][3])
+    with pytest.raises(EstimatorError, match="n_particles"):
+        FilterSettings(n_particles=1)
+
+
+def test_nan_samples_are_skipped_and_the_cloud_survives_a_blow_up(session):
+    phi, W, C, data, _ = session
+    pf = ParticleFilter(PARAMS, W_HAT0, phi, W, C, FilterSettings(n_particles=200), seed=1)
+    t, q, x, target = data[0]
+    q = q.copy()
+    q[10:13] = np.nan
+    est = pf.update(0, t, q, x, target)
+    assert est.missing == 3 and est.recovered == 0
+    # a cloud far outside anything the model can integrate (W_hat ~ 1e155) overflows to NaN
+    state = pf.checkpoint()
+    pf.restore(dict(state, w_hat=np.full_like(state["w_hat"], 1e155)))
+    est = pf.update(1, *data[1])
+    # its W_hat turn NaN within a step, so the cloud restarts around W_hat(0)
+    assert est.recovered >= 1
+    assert np.all(np.isfinite(est.w_hat_mean)) and np.isfinite(est.fme_mean)
+    assert np.all(np.abs(est.w_hat_mean - W_HAT0) < 0.5)
+
+
+def test_the_kernel_releases_the_gil(session):
+    """While the filter runs in a worker thread, the main thread keeps counting."""
+    phi, W, C, data, _ = session
+    t = np.concatenate([d[0] for d in data[:8]])
+    q = np.concatenate([d[1] for d in data[:8]])
+    x = np.concatenate([d[2] for d in data[:8]])
+    pf = ParticleFilter(PARAMS, W_HAT0, phi, W, C, FilterSettings(n_particles=3000), seed=2)
+    pf.update(0, t[:20], q[:20], x[:20], data[0][3])  # compiled and warm
+
+    done = threading.Event()
+
+    def spin(seconds):
+        """Loop iterations per second until ``done`` or ``seconds`` pass (same body both times)."""
+        n, t0 = 0, time.perf_counter()
+        end = t0 + seconds
+        while not done.is_set() and time.perf_counter() < end:
+            n += 1
+        return n, time.perf_counter() - t0
+
+    n, took = spin(0.3)
+    solo = n / took
+
+    def work():
+        pf.update(1, t, q, x, data[0][3])
+        done.set()
+
+    th = threading.Thread(target=work)
+    th.start()
+    n, busy = spin(60.0)
+    th.join()
+    assert busy > 0.3, "the filter call must be long enough to tell"
+    # a kernel holding the GIL would stop this loop for its whole duration (rate ~ 0)
+    assert n / busy > 0.25 * solo, (n / busy, solo)  # about 1 with a free second core
