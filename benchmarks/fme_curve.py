@@ -14,27 +14,15 @@ from pathlib import Path
 import numpy as np
 
 from sessions.config import resolve
-from sessions.simulate import build_simulated
+from sessions.simulate import run_without_file
 
 
 def run_seed(model: str, seed: int, trials: int = 480):
     """True FME, duration and SoT per trial of one simulated session (nothing written)."""
     config = resolve({"session.seed": seed, "session.model": model,
                       "protocol.blocks": trials // 60, "protocol.trials_per_block": 60})
-    fme, dur, sot = [], [], []
-    holder = {}
-
-    def on_trial(kind, payload):
-        if kind == "trial":
-            summary, _ = payload
-            fme.append(holder["p"].truth()[1])
-            dur.append(summary.duration)
-            sot.append(summary.sot)
-
-    session = build_simulated(config, None, listeners=(on_trial,))
-    holder["p"] = session.participant
-    session.runner.run()
-    return np.array(fme), np.array(dur), np.array(sot)
+    rows = run_without_file(config)
+    return rows["fme"], rows["duration"], rows["sot"]
 
 
 def main():

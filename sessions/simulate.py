@@ -5,6 +5,8 @@ from dataclasses import dataclass
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
+import numpy as np
+
 from core.curriculum import Curriculum
 from core.errors import ConfigError
 from hardware.simulated import SimulatedParticipant
@@ -72,3 +74,23 @@ def build_simulated(config: SessionConfig, out: str | Path | None, estimator=Non
     runner = SessionRunner(config, participant, curriculum, writer=writer, estimator=estimator,
                            listeners=listeners)
     return SimulatedSession(runner, participant, writer)
+
+
+def run_without_file(config: SessionConfig, estimator=None) -> dict:
+    """Run a simulated session without writing a file; per-trial arrays of the true FME,
+    duration (s), SoT and RE, for studies and benchmarks."""
+    rows = {"fme": [], "duration": [], "sot": [], "re": []}
+    holder = {}
+
+    def on_trial(kind, payload):
+        if kind == "trial":
+            summary, _ = payload
+            rows["fme"].append(holder["participant"].truth()[1])
+            rows["duration"].append(summary.duration)
+            rows["sot"].append(summary.sot)
+            rows["re"].append(summary.re)
+
+    session = build_simulated(config, None, estimator=estimator, listeners=(on_trial,))
+    holder["participant"] = session.participant
+    session.runner.run()
+    return {k: np.array(v) for k, v in rows.items()}
