@@ -14,7 +14,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable, Protocol
 
 import numpy as np
@@ -24,6 +24,7 @@ from core.curriculum import Curriculum, Decision, PlanContext, TrialSummary, adm
 from core.errors import CalibrationError, ConsoleError, PluginError
 from core.game import CAPTURE_SAMPLES, CAPTURE_VARIANCE, TARGETS, captured, reach_error, score, straightness
 from hardware.source import GloveDisconnected, GloveSource, Task
+from plugins.heuristic import HeuristicCurriculum
 from sessions.config import SessionConfig
 from sessions.session_file import MAX_CANDIDATES, SessionWriter
 
@@ -125,6 +126,8 @@ class SessionRunner:
         self._t = 0.0
         self._stream_pending = 0
         self._planner = cf.ThreadPoolExecutor(1, thread_name_prefix="curriculum")
+        self._plan_gate = threading.Lock()  # one curriculum call at a time (see _plan_job)
+        self._late_plan: cf.Future | None = None  # a plan that missed its deadline
         self._estimator_pool = cf.ThreadPoolExecutor(1, thread_name_prefix="estimator")
         self._estimate_futures: list[tuple[int, cf.Future]] = []
 
@@ -381,40 +384,92 @@ class SessionRunner:
     def _decision_seed(self, k):
         return int(np.random.SeedSequence([self.seed, 7919, k]).generate_state(1)[0])
 
-    def _context(self, k, current):
+    def _context(self, k, current, belief=None):
         m = self.mapping
-        belief = self.estimator.belief() if (self.estimator is not None and self.curriculum.uses_belief) else None
         return PlanContext(trial_index=k, current=current, history=tuple(self.history),
                            seed=self._decision_seed(k), belief=belief, W=m.W, D=m.D,
                            params=getattr(self.estimator, "params", None), cursor=self._cursor)
 
-    def _plan_job(self, context):
-        t = time.perf_counter()
-        decision = self.curriculum.choose(context)
-        return decision, (time.perf_counter() - t) * 1e3
+    def _plan_job(self, future, context, belief):
+        """Run the plugin in its daemon thread, one call at a time (a late earlier call is
+        waited for unless this one is given up meanwhile); ``belief`` is the estimator's belief
+        as a future of the estimator thread, i.e. after every trial in ``context.history``."""
+        while not self._plan_gate.acquire(timeout=0.02):
+            if future.cancelled():
+                return
+        try:
+            if not future.set_running_or_notify_cancel():
+                return
+            t = time.perf_counter()
+            try:
+                if belief is not None:
+                    context = replace(context, belief=belief.result())
+                decision = self.curriculum.choose(context)
+            except BaseException as exc:  # noqa: BLE001 - handed to _take_decision
+                future.set_exception(exc)
+            else:
+                future.set_result((decision, (time.perf_counter() - t) * 1e3))
+        finally:
+            self._plan_gate.release()
 
-    def _submit_plan(self, k, current):
-        return self._planner.submit(self._plan_job, self._context(k, current))
+    def _submit_plan(self, k, current, deferred=True):
+        """Start planning trial k in a daemon thread (a hung plugin cannot keep the process
+        alive) and return its future. A curriculum with ``plan_ahead = False`` is planned only
+        when the trial before has ended: then this returns None and _take_decision submits."""
+        if deferred and not getattr(self.curriculum, "plan_ahead", True):
+            return None
+        belief = None
+        if self.estimator is not None and self.curriculum.uses_belief:
+            belief = self._estimator_pool.submit(self.estimator.belief)
+        future = cf.Future()
+        threading.Thread(target=self._plan_job, args=(future, self._context(k, current), belief),
+                         name=f"curriculum-trial-{k + 1}", daemon=True).start()
+        return future
+
+    def _fallback_decision(self, k, current):
+        """The curriculum's configured fallback (its ``fallback`` attribute: "heuristic" or
+        "random"), marked as a fallback."""
+        if getattr(self.curriculum, "fallback", "random") == "heuristic":
+            try:
+                return replace(HeuristicCurriculum().choose(self._context(k, current)), fallback=True)
+            except Exception as exc:  # noqa: BLE001 - then random, the fallback of last resort
+                self._event("error", f"heuristic fallback failed for trial {k + 1} "
+                            f"({type(exc).__name__}: {exc}); a random target was used")
+        return random_decision(current, self._decision_seed(k), fallback=True)
 
     def _take_decision(self, k, current, future):
-        """The decision for trial k, waiting at most the deadline; falls back to random."""
+        """The decision for trial k, waiting at most the deadline; otherwise the fallback.
+
+        While a plan that missed its deadline is still running, later plans cannot start, so
+        they are given up at once instead of waiting out the deadline every trial.
+        """
         deadline = self.config["protocol.decision_deadline_s"]
         t = time.perf_counter()
+        if future is None:
+            future = self._submit_plan(k, current, deferred=False)
         planning_ms = np.nan
+        name = self.curriculum.name
+        fallback = getattr(self.curriculum, "fallback", "random")
+        late = self._late_plan
         try:
+            if late is not None and not late.done() and future.cancel():
+                raise cf.TimeoutError
             decision, planning_ms = future.result(timeout=deadline)
             if not isinstance(decision, Decision) or decision.chosen not in admissible(current):
                 raise PluginError(f"returned {decision!r}, not a Decision among {admissible(current)}")
         except cf.TimeoutError:
-            self._event("warning", f"curriculum '{self.curriculum.name}' missed the "
-                        f"{deadline:g} s deadline for trial {k + 1}; a random target was used")
-            self._planner.shutdown(wait=False, cancel_futures=True)
-            self._planner = cf.ThreadPoolExecutor(1, thread_name_prefix="curriculum")
-            decision = random_decision(current, self._decision_seed(k), fallback=True)
+            if future.cancelled() or future.cancel():  # never started: an earlier plan ran late
+                why = "is still busy with an earlier plan that missed its deadline"
+            else:
+                why = f"missed the {deadline:g} s deadline"
+                self._late_plan = future
+            self._event("warning", f"curriculum '{name}' {why} for trial {k + 1}; "
+                        f"the {fallback} fallback chose the target")
+            decision = self._fallback_decision(k, current)
         except Exception as exc:  # noqa: BLE001 - a failing plugin must not end the session
-            self._event("error", f"curriculum '{self.curriculum.name}' failed for trial {k + 1} "
-                        f"({type(exc).__name__}: {exc}); a random target was used")
-            decision = random_decision(current, self._decision_seed(k), fallback=True)
+            self._event("error", f"curriculum '{name}' failed for trial {k + 1} "
+                        f"({type(exc).__name__}: {exc}); the {fallback} fallback chose the target")
+            decision = self._fallback_decision(k, current)
         waited_ms = (time.perf_counter() - t) * 1e3
         return decision, planning_ms, waited_ms
 
