@@ -217,15 +217,17 @@ class DK1Source(GloveSource):
                 raise GloveNotFound(
                     f"no serial port with USB id {', '.join(self.usb_ids)} (ports seen: "
                     f"{seen}); plug the DK1 in, or give its port or USB id in the settings")
-        failures = []
+        failures: list[GloveError] = []
         for path in candidates:
             try:
                 self._open(path)
                 return
             except GloveError as e:
                 self._close_connection()
-                failures.append(str(e))
-        raise GloveNotFound("; ".join(failures))
+                failures.append(e)
+        if len(failures) == 1:
+            raise failures[0]
+        raise GloveNotFound("; ".join(str(e) for e in failures))
 
     def _open(self, path: str) -> None:
         try:

@@ -251,3 +251,26 @@ def test_from_config_builds_a_working_source():
             assert source.backoff_s == (0.1, 1.0) and source.read(1.0) is not None
         finally:
             source.stop()
+
+
+def test_every_candidate_port_is_tried_and_each_failure_reported(monkeypatch):
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    silent = os.ttyname(slave)
+    try:
+        with FakeDK1() as fake:
+            ports = [SimpleNamespace(device=p, vid=0x04D8, pid=0xEF44)
+                     for p in (silent, fake.path)]
+            monkeypatch.setattr(driver_module.list_ports, "comports", lambda: ports)
+            source = DK1Source(probe_timeout=0.2)
+            source.start()
+            assert source.device_path == fake.path  # the silent port was skipped
+            source.stop()
+            ports[1] = SimpleNamespace(device="/dev/does-not-exist-dk1", vid=0x04D8, pid=0xEF44)
+            with pytest.raises(GloveNotFound) as failure:
+                DK1Source(probe_timeout=0.2).start()
+            message = str(failure.value)
+            assert f"{silent} did not answer" in message and "does not exist" in message
+    finally:
+        os.close(master)
+        os.close(slave)
