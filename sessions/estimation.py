@@ -170,5 +170,11 @@ def make_estimator(config) -> ParticleFilterEstimator | None:
     model, settings, enabled = settings_from_table(table)
     if not enabled:
         return None
-    preset = load_preset(config["session.model"] if model == "session" else model)
+    if model == "session":
+        preset = load_preset(config["session.model"])
+    else:
+        try:
+            preset = load_preset(model)
+        except ConfigError as exc:
+            raise ConfigError(f"config: 'estimator.model': {exc}") from None
     return ParticleFilterEstimator(preset, settings)
