@@ -1,0 +1,261 @@
+"""Live skill plots (pyqtgraph), updated once per trial, and the same plots for a saved file.
+
+Five plots: the FME estimate with its 90 % band (and the simulated participant's true FME);
+the estimated W_hat entries that drive the cursor (mean +- sd of the particle cloud, per
+trial; true values when simulated); RE per trial with its running mean; SoT per trial with the
+running mean of each trial's target pair (the quantity the heuristic curriculum ranks); the
+last decision's candidates with their probabilities and Q values.
+
+All data live in :class:`SkillSeries`; the live session appends to it (``add_*``), a review
+fills it from the file (:meth:`SkillSeries.from_session`), and :meth:`LivePlots.redraw` turns
+it into plot data, so the two paths draw the same thing.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6.QtCore import Qt
+
+from core.game import TARGETS, target_index
+
+#: The W_hat entries that carry the cursor axes (W = [[0,1,0,0],[0,0,1,0]] after calibration).
+CURSOR_ENTRIES = ((0, 1), (1, 2))
+COLORS = ("#1f77b4", "#d62728")
+TRUE = "#ff7f0e"
+
+
+def target_name(k: int) -> str:
+    """A target as the experimenter reads it: its number (1-4) and centre."""
+    x, y = TARGETS[k]
+    return f"{k + 1} ({x:g}, {y:g})"
+
+
+@dataclass
+class SkillSeries:
+    """Per-trial data for the plots; trial indices ``k`` count completed training trials."""
+
+    k: list = field(default_factory=list)
+    re: list = field(default_factory=list)
+    sot: list = field(default_factory=list)
+    pair: list = field(default_factory=list)
+    true_k: list = field(default_factory=list)
+    true_fme: list = field(default_factory=list)
+    true_w_hat: list = field(default_factory=list)
+    est_k: list = field(default_factory=list)
+    fme_mean: list = field(default_factory=list)
+    fme_lo: list = field(default_factory=list)
+    fme_hi: list = field(default_factory=list)
+    w_mean: list = field(default_factory=list)
+    w_std: list = field(default_factory=list)
+    ess: list = field(default_factory=list)
+    decision: tuple | None = None  # (k, chosen, candidates, probabilities, q_values, planning_ms)
+
+    def add_trial(self, news) -> None:
+        s = news.summary
+        self.k.append(s.index)
+        self.re.append(s.re)
+        self.sot.append(s.sot)
+        self.pair.append((s.start, s.target))
+        if news.true_fme is not None:
+            self.true_k.append(s.index)
+            self.true_fme.append(news.true_fme)
+            self.true_w_hat.append(np.asarray(news.true_w_hat))
+
+    def add_estimate(self, k: int, row: dict) -> None:
+        self.est_k.append(k)
+        self.fme_mean.append(row["fme_mean"])
+        self.fme_lo.append(row["fme_lo"])
+        self.fme_hi.append(row["fme_hi"])
+        self.w_mean.append(np.asarray(row["w_hat_mean"]))
+        self.w_std.append(np.asarray(row.get("w_hat_std", np.full((2, 4), np.nan))))
+        self.ess.append(row.get("ess", np.nan))
+
+    def set_decision(self, k, decision, planning_ms) -> None:
+        self.decision = (k, decision.chosen, tuple(decision.candidates), tuple(decision.probabilities),
+                         tuple(decision.q_values) or tuple(np.nan for _ in decision.candidates),
+                         planning_ms)
+
+    def sot_pair_mean(self) -> np.ndarray:
+        """For each trial, the mean SoT of its (start, target) pair over trials up to it."""
+        sums, counts, out = {}, {}, []
+        for pair, value in zip(self.pair, self.sot):
+            sums[pair] = sums.get(pair, 0.0) + value
+            counts[pair] = counts.get(pair, 0) + 1
+            out.append(sums[pair] / counts[pair])
+        return np.array(out)
+
+    @classmethod
+    def from_session(cls, data) -> "SkillSeries":
+        """The series of a :class:`sessions.session_file.SessionData` (interrupted trials,
+        which the runner repeats, are left out as in the live view)."""
+        series = cls()
+        trials = data.tables.get("trials", {})
+        if trials:
+            done = trials["interrupted"] == 0
+            for k, (start, target, re, sot) in enumerate(zip(
+                    trials["start"][done], trials["target"][done], trials["re"][done], trials["sot"][done])):
+                series.k.append(k)
+                series.re.append(float(re))
+                series.sot.append(float(sot))
+                series.pair.append((target_index(start), target_index(target)))
+        truth = data.tables.get("truth", {})
+        for k, (fme, w_hat) in enumerate(zip(truth.get("fme", []), truth.get("w_hat", []))):
+            series.true_k.append(k)
+            series.true_fme.append(float(fme))
+            series.true_w_hat.append(w_hat)
+        est = data.tables.get("estimates", {})
+        for i, k in enumerate(est.get("trial", [])):
+            series.add_estimate(int(k), {c: v[i] for c, v in est.items() if c != "trial"})
+        dec = data.tables.get("decisions", {})
+        if len(dec.get("trial", [])):
+            cand = dec["candidates"][-1]
+            m = int((cand >= 0).sum())
+            series.decision = (int(dec["trial"][-1]), int(dec["chosen"][-1]), tuple(int(c) for c in cand[:m]),
+                               tuple(dec["probabilities"][-1][:m]), tuple(dec["q_values"][-1][:m]),
+                               float(dec["planning_ms"][-1]))
+        return series
+
+
+def _band(color):
+    """Two invisible curves and the filled band between them."""
+    lo_curve = pg.PlotDataItem(pen=pg.mkPen(None))
+    hi_curve = pg.PlotDataItem(pen=pg.mkPen(None))
+    fill = pg.FillBetweenItem(lo_curve, hi_curve, brush=pg.mkBrush(color + "40"))
+    return lo_curve, hi_curve, fill
+
+
+class LivePlots(pg.GraphicsLayoutWidget):
+    """The experimenter's skill plots. ``estimator``: whether the session has a skill
+    estimator (without one the estimate plots say so instead of staying silently empty)."""
+
+    def __init__(self, estimator: bool = True, parent=None):
+        super().__init__(parent)
+        self.setBackground("w")
+        self.series = SkillSeries()
+        self.fme_plot = self.addPlot(row=0, col=0, title="Skill: FME estimate (90 % band)")
+        self.fme_plot.addLegend(offset=(-5, 5))
+        self.fme_lo, self.fme_hi, fill = _band(COLORS[0])
+        self.fme_plot.addItem(self.fme_lo)
+        self.fme_plot.addItem(self.fme_hi)
+        self.fme_plot.addItem(fill)
+        self.fme_mean = self.fme_plot.plot(pen=pg.mkPen(COLORS[0], width=2), name="estimate")
+        self.fme_true = self.fme_plot.plot(pen=pg.mkPen(TRUE, width=2, style=Qt.DashLine), name="true")
+        self.fme_plot.setLabel("bottom", "trial")
+        self.fme_plot.setLabel("left", "FME")
+
+        self.w_plot = self.addPlot(row=0, col=1, title="Skill belief: W_hat cursor entries, mean +- sd")
+        self.w_plot.addLegend(offset=(-5, 5))
+        self.w_mean, self.w_err, self.w_true = [], [], []
+        for (i, j), color in zip(CURSOR_ENTRIES, COLORS):
+            self.w_mean.append(self.w_plot.plot(pen=pg.mkPen(color, width=2), name=f"W_hat[{i},{j}]"))
+            err = pg.ErrorBarItem(x=np.zeros(0), y=np.zeros(0), height=np.zeros(0), pen=pg.mkPen(color + "80"))
+            self.w_plot.addItem(err)
+            self.w_err.append(err)
+            self.w_true.append(self.w_plot.plot(pen=pg.mkPen(color, width=1, style=Qt.DashLine),
+                                                name=f"true [{i},{j}]"))
+        self.w_plot.setLabel("bottom", "trial")
+        self.no_estimator = []
+        if not estimator:
+            for plot in (self.fme_plot, self.w_plot):
+                text = pg.TextItem("no skill estimator in this session:\nestimates stay empty",
+                                   color="#a00", anchor=(0, 0))
+                plot.addItem(text)
+                text.setPos(0, 1.0)
+                self.no_estimator.append(text)
+
+        self.re_plot = self.addPlot(row=1, col=0, title="Reach error (RE) per trial")
+        self.re_plot.addLegend(offset=(-5, 5))
+        self.re_points = self.re_plot.plot(pen=None, symbol="o", symbolSize=5, symbolBrush=COLORS[0], name="RE")
+        self.re_mean = self.re_plot.plot(pen=pg.mkPen("k", width=2), name="running mean")
+        self.re_plot.setLabel("bottom", "trial")
+        self.re_plot.setLabel("left", "RE (units)")
+
+        self.sot_plot = self.addPlot(row=1, col=1, title="Straightness (SoT) per trial")
+        self.sot_plot.addLegend(offset=(-5, 5))
+        self.sot_points = self.sot_plot.plot(pen=None, symbol="o", symbolSize=5, symbolBrush=COLORS[1], name="SoT")
+        self.sot_pair = self.sot_plot.plot(pen=pg.mkPen("k", width=1), name="mean of its target pair")
+        self.sot_plot.setLabel("bottom", "trial")
+
+        self.decision_plot = self.addPlot(row=2, col=0, colspan=2, title="Last decision: no decision yet")
+        self.decision_bars = pg.BarGraphItem(x=[], height=[], width=0.6, brush=COLORS[0])
+        self.decision_plot.addItem(self.decision_bars)
+        self.decision_plot.setLabel("left", "probability")
+        self.decision_plot.setYRange(0, 1.15)
+        self.decision_plot.setXRange(0.4, len(TARGETS) + 0.6)
+        self.decision_plot.getAxis("bottom").setTicks(
+            [[(k + 1, f"target {target_name(k)}") for k in range(len(TARGETS))]])
+        self.decision_labels: list[pg.TextItem] = []
+        self.ci.layout.setRowStretchFactor(0, 3)
+        self.ci.layout.setRowStretchFactor(1, 3)
+        self.ci.layout.setRowStretchFactor(2, 2)
+
+    # -- feeding ------------------------------------------------------------------------------
+    def add_trial(self, news) -> None:
+        self.series.add_trial(news)
+        self.redraw()
+
+    def add_estimate(self, estimate) -> None:
+        k, row = estimate
+        self.series.add_estimate(k, row)
+        self.redraw()
+
+    def show_decision(self, news) -> None:
+        k, decision, planning_ms, _waited = news
+        self.series.set_decision(k, decision, planning_ms)
+        self.redraw_decision()
+
+    def show_series(self, series: SkillSeries) -> None:
+        """Replace everything by ``series`` (a review of a file)."""
+        self.series = series
+        for text in self.no_estimator:
+            text.setVisible(not series.est_k)
+        self.redraw()
+        self.redraw_decision()
+
+    # -- drawing ------------------------------------------------------------------------------
+    def redraw(self) -> None:
+        s = self.series
+        k = np.asarray(s.k, dtype=float)
+        self.re_points.setData(k, np.asarray(s.re))
+        if len(k):
+            self.re_mean.setData(k, np.cumsum(s.re) / np.arange(1, len(k) + 1))
+            self.sot_pair.setData(k, s.sot_pair_mean())
+        self.sot_points.setData(k, np.asarray(s.sot))
+        tk = np.asarray(s.true_k, dtype=float)
+        self.fme_true.setData(tk, np.asarray(s.true_fme))
+        for line, (i, j) in zip(self.w_true, CURSOR_ENTRIES):
+            line.setData(tk, np.array([w[i, j] for w in s.true_w_hat]))
+        ek = np.asarray(s.est_k, dtype=float)
+        self.fme_mean.setData(ek, np.asarray(s.fme_mean))
+        self.fme_lo.setData(ek, np.asarray(s.fme_lo))
+        self.fme_hi.setData(ek, np.asarray(s.fme_hi))
+        for line, err, (i, j) in zip(self.w_mean, self.w_err, CURSOR_ENTRIES):
+            mean = np.array([w[i, j] for w in s.w_mean])
+            sd = np.array([w[i, j] for w in s.w_std])
+            line.setData(ek, mean)
+            ok = np.isfinite(sd)
+            err.setData(x=ek[ok], y=mean[ok], height=2 * sd[ok])
+
+    def redraw_decision(self) -> None:
+        for text in self.decision_labels:
+            self.decision_plot.removeItem(text)
+        self.decision_labels = []
+        d = self.series.decision
+        if d is None:
+            self.decision_bars.setOpts(x=[], height=[])
+            self.decision_plot.setTitle("Last decision: no decision yet")
+            return
+        k, chosen, candidates, probabilities, q_values, planning_ms = d
+        x = np.array(candidates, dtype=float) + 1
+        self.decision_bars.setOpts(x=x, height=np.asarray(probabilities, dtype=float))
+        for c, p, q in zip(candidates, probabilities, q_values):
+            text = pg.TextItem(f"p {p:.2f}\nQ {q:.3g}" if np.isfinite(q) else f"p {p:.2f}\nQ n/a",
+                               color="k", anchor=(0.5, 1))
+            text.setPos(c + 1, p + 0.02)
+            self.decision_plot.addItem(text)
+            self.decision_labels.append(text)
+        planning = f", planned in {planning_ms:.0f} ms" if np.isfinite(planning_ms) else ""
+        self.decision_plot.setTitle(f"Decision for trial {k + 1}: target {target_name(chosen)} chosen "
+                                    f"among {', '.join(str(c + 1) for c in candidates)}{planning}")

@@ -1,0 +1,79 @@
+"""Fixtures for the GUI tests: a main window without start-up warm-up, a short session
+configuration, and a helper that clicks through the calibration wizard as an experimenter."""
+from __future__ import annotations
+
+import pytest
+from PySide6.QtCore import Qt
+from PySide6.QtWidgets import QWizard
+
+SHORT_SESSION = """\
+[session]
+curriculum = "snmpc"
+
+[protocol]
+blocks = 2
+trials_per_block = 4
+familiarization_s = 0.5
+
+[calibration]
+hold_s = 0.6
+settle_s = 0.5
+
+[glove]
+realtime = false
+"""
+
+
+@pytest.fixture
+def short_config(tmp_path):
+    """A session TOML: SNMPC, 2 blocks x 4 trials on the virtual clock, short calibration holds."""
+    path = tmp_path / "short.toml"
+    path.write_text(SHORT_SESSION)
+    return path
+
+
+@pytest.fixture
+def window(qtbot):
+    """The main window, shown, with the numba warm-up skipped (tests compile on first use)."""
+    from console.gui.main_window import MainWindow
+
+    w = MainWindow(warm_up=False)
+    qtbot.addWidget(w)
+    w.show()
+    yield w
+    w.panel.shutdown()
+    if w.wizard is not None:
+        w.wizard.monitor.stop()
+
+
+def set_up(qtbot, window, config_path, out_path, pseudonym="P042"):
+    """Fill the setup form like an experimenter: load the config file, type the pseudonym and
+    the output file."""
+    form = window.setup
+    form.config_path.clear()
+    qtbot.keyClicks(form.config_path, str(config_path))
+    qtbot.keyClick(form.config_path, Qt.Key_Return)
+    form.pseudonym.clear()
+    qtbot.keyClicks(form.pseudonym, pseudonym)
+    form.output.clear()
+    qtbot.keyClicks(form.output, str(out_path))
+
+
+def record_page(qtbot, wizard):
+    """Click Record on the current posture page and wait until its samples are in."""
+    page = wizard.currentPage()
+    qtbot.mouseClick(page.record, Qt.LeftButton)
+    qtbot.waitUntil(page.isComplete, timeout=10000)
+    return page
+
+
+def click_next(qtbot, wizard):
+    qtbot.mouseClick(wizard.button(QWizard.NextButton), Qt.LeftButton)
+
+
+def calibrate_all(qtbot, wizard):
+    """Record every posture page in turn and arrive at the mapping page."""
+    for _ in wizard.posture_pages:
+        record_page(qtbot, wizard)
+        click_next(qtbot, wizard)
+    assert wizard.currentId() == wizard.mapping_id
