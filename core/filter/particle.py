@@ -179,13 +179,19 @@ class ParticleFilter:
     # -- the filter ----------------------------------------------------------------------------
     def update(self, trial: int, t, q, x, target) -> FilterEstimate:
         """Filter one trial: ``t`` (T,) s, ``q`` (T, n) rad, ``x`` (T, 2) the cursor shown,
-        ``target`` (2) game units. Returns the estimate after the trial's last sample."""
+        ``target`` (2) game units. Returns the estimate after the trial's last sample.
+        A sample repeating the previous one exactly (time stamp and angles) is dropped."""
         q = np.asarray(q, dtype=float)
         x = np.ascontiguousarray(x, dtype=float)
         t = np.asarray(t, dtype=float)
         if q.ndim != 2 or q.shape[1] != self.phi.shape[1] or x.shape != (len(q), 2) or t.shape != (len(q),):
             raise EstimatorError(f"trial {trial + 1}: expected t (T,), q (T, {self.phi.shape[1]}), x (T, 2); "
                               f"got {t.shape}, {q.shape}, {x.shape}")
+        if len(q) > 1:  # a packet sent twice (same stamp, same angles) is one measurement
+            dup = np.zeros(len(q), dtype=bool)
+            dup[1:] = (np.diff(t) == 0) & np.all(q[1:] == q[:-1], axis=1)
+            if dup.any():
+                t, q, x = t[~dup], q[~dup], x[~dup]
         if len(q) == 0:
             return self._last
         z_obs = np.ascontiguousarray(q @ self.phi.T)
