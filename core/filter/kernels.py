@@ -372,6 +372,7 @@ def filter_trial(p, W, D, sigma_rad, z_obs, x_obs, steps, target, w_hat, logw, s
     return n_res, n_rec, n_miss, min_ess
 
 
+@njit(cache=True, nogil=True)
 def fme_cloud(w_hat, W, D, rrt, c_norm, out):
     """FME of every particle into ``out`` (N): ``||C - W_hat Phi||_2 / ||C||_2``.
 

@@ -245,3 +245,20 @@ def test_the_kernel_releases_the_gil(session):
     assert busy > 0.3, "the filter call must be long enough to tell"
     # a kernel holding the GIL would stop this loop for its whole duration (rate ~ 0)
     assert n / busy > 0.25 * solo, (n / busy, solo)  # about 1 with a free second core
+
+
+def test_every_kernel_is_compiled_nogil_and_cached():
+    """Every function the kernels module defines is a numba dispatcher with nogil and cache."""
+    import inspect
+
+    from numba.core.registry import CPUDispatcher
+
+    import core.filter.kernels as kernels
+    import core.filter.random as rnd
+
+    for mod in (kernels, rnd):
+        for name, obj in vars(mod).items():
+            if inspect.isfunction(obj) and obj.__module__ == mod.__name__ and name != "_tables":
+                raise AssertionError(f"{mod.__name__}.{name} is not compiled")
+            if isinstance(obj, CPUDispatcher) and obj.py_func.__module__ == mod.__name__:
+                assert obj.targetoptions.get("nogil") and obj._cache.__class__.__name__ != "NullCache", name
