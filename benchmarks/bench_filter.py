@@ -2,8 +2,9 @@
 particles (acceptance: >= 2000 samples/s, 20 x real time, at N = 2000), and the ratio against
 the plain NumPy version of the same filter (the oracle of tests/core/test_filter_numpy.py).
 
-The trial is a synthetic one of the model itself (tests/core/test_filter_numpy.py), repeated to
-REPEAT samples; numba runs single-threaded (the kernel has no parallel loops).
+The trial is a synthetic one of the model itself (tests/core/test_filter_numpy.py) of --samples
+samples; each figure is the best of a few runs; numba runs single-threaded (the kernel has no
+parallel loops). The machine may be shared: run it when nothing else is busy.
 
     python benchmarks/bench_filter.py [--sizes 1000 2000 5000 10000] [--samples 3000]
 """
@@ -44,11 +45,14 @@ def time_numba(n, samples, repeat=3):
     return samples / best
 
 
-def time_numpy(n, samples):
+def time_numpy(n, samples, repeat=2):
     p, W, D, z_obs, xs, steps, target, w0, tune = inputs(n, samples)
-    t0 = time.perf_counter()
-    numpy_filter_trial(p, W, D, 0.003, z_obs, xs, steps, target, w0, np.zeros(n), 1, *tune)
-    return samples / (time.perf_counter() - t0)
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        numpy_filter_trial(p, W, D, 0.003, z_obs, xs, steps, target, w0, np.zeros(n), 1, *tune)
+        best = min(best, time.perf_counter() - t0)
+    return samples / best
 
 
 def main():

@@ -9,7 +9,7 @@
 Each session is a full `SessionRunner` run (filter in its worker thread, as in `simulate`).
 
     python benchmarks/filter_accuracy.py [--seeds 5] [--trials 480] [--particles 1000]
-                                         [--presets] [--out docs/filter_accuracy.png]
+                                         [--trial-drift 0.003] [--presets] [--out docs/filter_accuracy.png]
 """
 from __future__ import annotations
 
@@ -36,11 +36,11 @@ def mean_model(names):
                    provenance="mean of " + ", ".join(names))
 
 
-def run_session(model: str, seed: int, trials: int, filter_preset, particles: int):
+def run_session(model: str, seed: int, trials: int, filter_preset, settings: FilterSettings):
     """(true FME, FME mean, lo, hi) per trial of one simulated session, and its wall time."""
     config = resolve({"session.seed": seed, "session.model": model,
                       "protocol.blocks": max(1, trials // 60), "protocol.trials_per_block": min(60, trials)})
-    est = ParticleFilterEstimator(filter_preset, FilterSettings(n_particles=particles))
+    est = ParticleFilterEstimator(filter_preset, settings)
     truth = []
     holder = {}
 
@@ -67,18 +67,23 @@ def main():
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--trials", type=int, default=480)
     ap.add_argument("--particles", type=int, default=FilterSettings().n_particles)
+    ap.add_argument("--trial-drift", type=float, default=FilterSettings().trial_drift)
     ap.add_argument("--presets", action="store_true", help="also part 2 (the kamboj2024 presets)")
     ap.add_argument("--out", default=str(Path(__file__).resolve().parents[1] / "docs" / "filter_accuracy.png"))
     args = ap.parse_args()
 
     default = load_preset("default")
+    settings = FilterSettings(n_particles=args.particles, trial_drift=args.trial_drift)
     runs = []
     for seed in range(1, args.seeds + 1):
-        (truth, mean, lo, hi), wall = run_session("default", seed, args.trials, default, args.particles)
+        (truth, mean, lo, hi), wall = run_session("default", seed, args.trials, default, settings)
         rmse, cov = score(truth, mean, lo, hi)
         runs.append((truth, mean, lo, hi))
-        print(f"default seed {seed}: RMSE {rmse:.4f}, coverage {cov:.3f}, "
-              f"mean band width {np.mean(hi - lo):.3f}, session wall time {wall:.1f} s", flush=True)
+        blocks = ((truth >= lo) & (truth <= hi))[: len(truth) // 60 * 60].reshape(-1, 60).mean(axis=1)
+        print(f"default seed {seed}: RMSE {rmse:.4f}, coverage {cov:.3f} (per block "
+              f"{' '.join(f'{c:.2f}' for c in blocks)}), mean band width {np.mean(hi - lo):.3f}, "
+              f"bias of the last 60 trials {np.mean((mean - truth)[-60:]):+.3f}, session wall time {wall:.1f} s",
+              flush=True)
     allv = [np.concatenate([r[i] for r in runs]) for i in range(4)]
     rmse, cov = score(*allv)
     ok = rmse <= 0.05 and cov >= 0.80
@@ -89,7 +94,7 @@ def main():
         names = [n for n in preset_names() if n.startswith("kamboj2024-s")]
         pooled = mean_model(names)
         for name in names:
-            (truth, mean, lo, hi), _ = run_session(name, 1, args.trials, pooled, args.particles)
+            (truth, mean, lo, hi), _ = run_session(name, 1, args.trials, pooled, settings)
             r, c = score(truth, mean, lo, hi)
             print(f"participant {name}, filter {pooled.name}: RMSE {r:.4f}, coverage {c:.3f}, "
                   f"true FME {truth[0]:.3f} -> {truth[-1]:.3f}", flush=True)
