@@ -78,3 +78,16 @@ def test_consistency_analysis_runs_all_three_filters_and_they_learn_from_the_tri
         e = res.w_error[name]
         assert e.shape == (3,) and np.all(np.isfinite(e))
         assert np.median(e) < np.median(res.initial_error), name
+
+
+def test_the_filters_command_writes_its_figure_and_rejects_bad_options(tmp_path, capsys):
+    from console.cli import main
+
+    out = tmp_path / "cmp.png"
+    assert main(["filters", "--runs", "2", "--samples", "120", "--particles", "100",
+                 "--warmup-trials", "5", "--out", str(out)]) == 0
+    assert out.stat().st_size > 1000
+    text = capsys.readouterr().out
+    assert all(name in text for name in ("EKF", "UKF", "PF"))
+    assert main(["filters", "--runs", "0", "--out", str(out)]) == 2
+    assert main(["filters", "--out", str(tmp_path / "missing" / "x.png")]) == 2
