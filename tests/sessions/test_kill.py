@@ -41,11 +41,12 @@ def test_kill_at_random_moments_then_resume(tmp_path):
     for i in range(4):
         path = tmp_path / f"killed{i}.h5"
         proc = simulate("--out", str(path), *ARGS)
-        time.sleep(rng.uniform(0.8, 3.0))
+        deadline = time.monotonic() + 120
+        while not path.exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.01)  # start-up (imports, kernel warm-up) records nothing yet
+        time.sleep(rng.uniform(0.0, 2.5))
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30)
-        if not path.exists():
-            continue  # killed before the file was created: nothing was recorded
         d = read_session(path)
         assert d.attrs["status"] == "running"
         n = d.rows("trials")
@@ -55,7 +56,7 @@ def test_kill_at_random_moments_then_resume(tmp_path):
         np.testing.assert_array_equal(d.tables["trials"]["re"], full.tables["trials"]["re"][:n])
         assert d.rows("truth") in (n, n + 1) and d.rows("stream") > 0
     print("trials held after each kill:", seen_trials)
-    assert len(seen_trials) >= 3 and max(seen_trials) > 0
+    assert max(seen_trials) > 0
 
     killed = max(range(len(seen_trials)), key=lambda i: seen_trials[i])
     old = tmp_path / f"killed{killed}.h5"
