@@ -403,6 +403,10 @@ class CalibrationWizard(QWizard):
         first = min(self.names.index(n) for n in names)
         while self.currentId() > first:
             self.back()
+        if self.currentId() < first:
+            # the way back stopped at an earlier redo: forward from there, Next skips to the
+            # first posture still to record
+            self.next()
 
     def reject(self) -> None:
         """Cancel, after a confirmation when postures have been recorded."""

@@ -14,6 +14,7 @@ curriculum = "snmpc"
 blocks = 2
 trials_per_block = 4
 familiarization_s = 0.5
+decision_deadline_s = 30.0  # a loaded machine must not turn SNMPC's decisions into fallbacks
 
 [calibration]
 hold_s = 0.6
@@ -21,12 +22,15 @@ settle_s = 0.5
 
 [glove]
 realtime = false
+
+[curriculum.settings]
+samples = 8                 # P = 4 as in the paper, fewer Monte Carlo samples: a quick test
 """
 
 
 @pytest.fixture
 def short_config(tmp_path):
-    """A session TOML: SNMPC, 2 blocks x 4 trials on the virtual clock, short calibration holds."""
+    """A session TOML: SNMPC (P = 4, 8 samples), 2 blocks x 4 trials on the virtual clock, short calibration holds."""
     path = tmp_path / "short.toml"
     path.write_text(SHORT_SESSION)
     return path
@@ -34,16 +38,19 @@ def short_config(tmp_path):
 
 @pytest.fixture
 def window(qtbot):
-    """The main window, shown, with the numba warm-up skipped (tests compile on first use)."""
+    """The main window, shown, with the numba warm-up skipped (tests compile on first use).
+    Afterwards an open wizard is cancelled and a running session stopped without the
+    confirmations a user would get, then the window is closed."""
     from console.gui.main_window import MainWindow
 
     w = MainWindow(warm_up=False)
-    qtbot.addWidget(w)
     w.show()
     yield w
-    w.panel.shutdown()
-    if w.wizard is not None:
-        w.wizard.monitor.stop()
+    if w.wizard is not None and w.wizard.isVisible():
+        QWizard.reject(w.wizard)
+    assert w.panel.shutdown()
+    w.close()
+    w.deleteLater()
 
 
 def set_up(qtbot, window, config_path, out_path, pseudonym="P042"):
@@ -77,3 +84,22 @@ def calibrate_all(qtbot, wizard):
         record_page(qtbot, wizard)
         click_next(qtbot, wizard)
     assert wizard.currentId() == wizard.mapping_id
+
+
+def answer_next_question(button):
+    """Click ``button`` (e.g. QMessageBox.Yes) on the next modal message box, as soon as it
+    is shown (the box's exec() blocks the caller, so the click is scheduled beforehand)."""
+    from PySide6.QtCore import QTimer
+    from PySide6.QtWidgets import QApplication, QMessageBox
+
+    tries = [500]  # 5 s
+
+    def click():
+        box = QApplication.activeModalWidget()
+        if isinstance(box, QMessageBox):
+            box.button(button).click()
+        elif tries[0] > 0:
+            tries[0] -= 1
+            QTimer.singleShot(10, click)
+
+    QTimer.singleShot(0, click)

@@ -61,7 +61,9 @@ def test_a_whole_session_from_setup_to_saved_file(qtbot, window, short_config, t
     # SNMPC's last decision: probabilities and Q values of its candidates
     dec = data.tables["decisions"]
     assert "trial 8" in panel.plots.decision_plot.titleLabel.text
+    assert not dec["fallback"].any()
     np.testing.assert_allclose(panel.plots.decision_bars.opts["height"], dec["probabilities"][-1][:3])
-    assert all("Q n/a" not in t.toPlainText() for t in panel.plots.decision_labels)
+    shown = [t.toPlainText() for t in panel.plots.decision_labels]
+    assert shown == [f"p {p:.2f}\nQ {q:.3g}" for p, q in zip(dec["probabilities"][-1][:3], dec["q_values"][-1][:3])]
     log = panel.log.toPlainText()
     assert "break before block 2" in log and "session completed" in log
