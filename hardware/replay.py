@@ -44,7 +44,10 @@ _MAT_MAGIC = b"MATLAB 5.0"
 
 
 class ReplayFinished(GloveDisconnected):
-    """The recording has been played to its end (and ``loop`` is off)."""
+    """The recording has been played to its end (and ``loop`` is off); ``final``: it cannot
+    come back, so a session ends instead of waiting for a reconnect."""
+
+    final = True
 
 
 def _load_mat(path: Path) -> tuple[np.ndarray, np.ndarray]:

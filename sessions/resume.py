@@ -19,7 +19,7 @@ from core.errors import SessionFileError
 from core.game import target_index
 from sessions.config import resolve
 from sessions.session_file import SessionData, read_session
-from sessions.simulate import SimulatedSession, build_simulated
+from sessions.simulate import Session, build_simulated
 
 COPIED_GROUPS = ("calibration", "trials", "decisions", "truth", "estimates", "events")
 
@@ -64,7 +64,7 @@ def _kept_stream(d: SessionData, n_done: int):
     return {k: v[keep] for k, v in s.items()}
 
 
-def resume_simulated(old: str | Path, new: str | Path, estimator=None, listeners=()) -> SimulatedSession:
+def resume_simulated(old: str | Path, new: str | Path, estimator=None, listeners=()) -> Session:
     """Build a session that continues ``old`` into the new file ``new`` (nothing runs yet)."""
     d = read_session(old)
     if d.attrs.get("status") == "completed":

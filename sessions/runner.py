@@ -103,6 +103,7 @@ class SessionRunner:
         self._calibration_samples = None  # set by use_calibration
         self._resume_at = None  # (first trial, current target) set by continue_from
         self._estimator_state = None
+        self._disconnects = 0  # counts glove losses; a posture being recorded starts again
         self.pause_at_breaks = pause_at_breaks
         self.auto_resume = auto_resume_after_reconnect
         self.listeners = list(listeners)
@@ -196,8 +197,14 @@ class SessionRunner:
                 return frame
 
     def _loose_frame(self, timeout):
-        """A frame outside trials: recorded to the stream with trial = -1."""
-        frame = self._read(timeout)
+        """A frame outside trials: recorded to the stream with trial = -1. A disconnect is
+        handled here (pause, reconnect) and reading goes on afterwards."""
+        while True:
+            try:
+                frame = self._read(timeout)
+                break
+            except GloveDisconnected as exc:
+                self._handle_disconnect(exc)
         x = self.mapping.cursor(frame.q) if self.mapping is not None else np.full(2, np.nan)
         self._cursor = (float(x[0]), float(x[1]))
         self._record_stream([frame.t], frame.q[None], x[None], [-1])
@@ -219,17 +226,18 @@ class SessionRunner:
             if self.source.virtual_clock:
                 self._resume.wait(0.02)
             else:
-                try:
-                    self._loose_frame(timeout)
-                except GloveDisconnected:
-                    self._handle_disconnect(None)
+                self._loose_frame(timeout)
         self._status = "running"
         self._event("resume", "session resumed")
 
     def _handle_disconnect(self, exc):
-        """Glove lost: record it, pause, reconnect with the source's back-off."""
-        self._event("disconnect", f"glove disconnected ({exc}); session paused until it is back"
-                    if exc else "glove disconnected; session paused until it is back")
+        """Glove lost: record it, pause, reconnect with the source's back-off. A source that
+        cannot come back (a replay played to its end: ``exc.final``) ends the session."""
+        if getattr(exc, "final", False):
+            raise SessionAborted(f"the glove source ended: {exc}")
+        self._disconnects += 1
+        paused_before = self._pause.is_set()
+        self._event("disconnect", f"glove disconnected ({exc}); session paused until it is back")
         self._flush()
         self._status = "disconnected"
         self._resume.clear()
@@ -245,7 +253,7 @@ class SessionRunner:
                 time.sleep(0.5)
         self._event("reconnect", "glove reconnected")
         self._status = "paused"
-        if self.auto_resume:
+        if self.auto_resume and not paused_before:
             self.resume()
 
     # -- phases -------------------------------------------------------------------------------
@@ -288,8 +296,12 @@ class SessionRunner:
         hold = self.config["calibration.hold_s"]
         t0 = None
         samples = []
+        losses = self._disconnects
         while True:
             frame = self._loose_frame(timeout)
+            if self._disconnects != losses:  # the glove was lost meanwhile: form it again
+                losses, t0, samples = self._disconnects, None, []
+                self.source.set_task(Task("calibration", posture=name))
             t0 = frame.t if t0 is None else t0
             if frame.t - t0 >= settle + hold - 1e-9:
                 break
