@@ -1,0 +1,117 @@
+"""Pause, resume and abort of a running session, and resuming an interrupted one."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from PySide6.QtCore import Qt
+from PySide6.QtWidgets import QMessageBox, QWizard
+
+from sessions import config as cfg
+from sessions.session_file import read_session
+from sessions.simulate import build_simulated
+from tests.console.conftest import answer_next_question, calibrate_all, set_up
+
+LONG_SESSION = """\
+[protocol]
+blocks = 1
+trials_per_block = 2000
+familiarization_s = 0.5
+
+[calibration]
+hold_s = 0.6
+
+[glove]
+realtime = false
+
+[estimator]
+enabled = false
+"""
+
+
+@pytest.fixture
+def running(qtbot, window, tmp_path):
+    """A long session (random curriculum, no estimator) calibrated and started from the GUI."""
+    config = tmp_path / "long.toml"
+    config.write_text(LONG_SESSION)
+    out = tmp_path / "P050-long.h5"
+    set_up(qtbot, window, config, out, pseudonym="P050")
+    window.setup.curriculum.setCurrentText("random")
+    qtbot.mouseClick(window.setup.start, Qt.LeftButton)
+    calibrate_all(qtbot, window.wizard)
+    qtbot.mouseClick(window.wizard.button(QWizard.FinishButton), Qt.LeftButton)
+    panel = window.panel
+    qtbot.mouseClick(panel.start_button, Qt.LeftButton)
+    qtbot.waitUntil(lambda: len(panel.plots.series.k) >= 2, timeout=30000)
+    return panel, out
+
+
+def trials_shown(panel) -> int:
+    return len(panel.plots.re_points.getData()[0])
+
+
+def test_pause_holds_the_session_resume_continues_abort_keeps_the_file(qtbot, window, running):
+    panel, out = running
+    assert "no estimator" in window.status_labels["ess"].text()
+    assert all(t.isVisible() for t in panel.plots.no_estimator)
+    qtbot.mouseClick(panel.pause_button, Qt.LeftButton)
+    qtbot.waitUntil(panel.resume_button.isEnabled, timeout=30000)
+    assert panel.message.text() == "Paused. Click Resume to continue."
+    assert panel.game.state.message == "Paused"
+    held = trials_shown(panel)
+    qtbot.wait(300)
+    assert trials_shown(panel) == held == len(panel.prepared.runner.history)
+    qtbot.mouseClick(panel.resume_button, Qt.LeftButton)
+    qtbot.waitUntil(lambda: trials_shown(panel) > held, timeout=30000)
+
+    answer_next_question(QMessageBox.No)
+    qtbot.mouseClick(panel.abort_button, Qt.LeftButton)
+    assert panel.running
+    answer_next_question(QMessageBox.Yes)
+    qtbot.mouseClick(panel.abort_button, Qt.LeftButton)
+    qtbot.waitUntil(lambda: panel.final_status is not None, timeout=30000)
+    assert panel.final_status == "aborted"
+    n = len(panel.prepared.runner.history)
+    assert f"Session aborted: {n} trials" in panel.message.text()
+    data = read_session(out)
+    assert data.attrs["status"] == "aborted"
+    done = data.tables["trials"]["interrupted"] == 0
+    assert int(done.sum()) == n == trials_shown(panel)
+    np.testing.assert_allclose(panel.plots.re_points.getData()[1], data.tables["trials"]["re"][done])
+    assert "session paused" in panel.log.toPlainText() and "abort requested" in panel.log.toPlainText()
+
+
+def test_an_aborted_session_in_the_output_folder_is_resumed_into_a_new_file(qtbot, window, tmp_path):
+    old = tmp_path / "P060-first.h5"
+    config = cfg.resolve({"session.participant": "P060", "protocol.blocks": 2, "protocol.trials_per_block": 3,
+                          "protocol.familiarization_s": 0.5, "calibration.hold_s": 0.6,
+                          "estimator.enabled": False})
+    session = build_simulated(config, old)
+
+    def abort_after_two(kind, payload):
+        if kind == "trial" and payload[0].index == 1:
+            session.runner.abort()
+
+    session.runner.listeners.append(abort_after_two)
+    assert session.runner.run() == "aborted"
+
+    form = window.setup
+    new = tmp_path / "P060-resumed.h5"
+    form.output.clear()
+    qtbot.keyClicks(form.output, str(new))
+    qtbot.keyClick(form.output, Qt.Key_Return)
+    qtbot.waitUntil(lambda: not form.interrupted_box.isHidden(), timeout=10000)
+    assert form.interrupted_choice.currentText() == "P060-first.h5: participant P060, aborted after 2 trials"
+    qtbot.mouseClick(form.resume_button, Qt.LeftButton)
+    panel = window.panel
+    assert window.stack.currentWidget() is panel
+    assert "Resuming after 2 completed trials" in panel.message.text()
+    assert trials_shown(panel) == 2
+    qtbot.mouseClick(panel.start_button, Qt.LeftButton)
+    qtbot.waitUntil(panel.resume_button.isEnabled, timeout=30000)  # the break before block 2
+    qtbot.mouseClick(panel.resume_button, Qt.LeftButton)
+    qtbot.waitUntil(lambda: panel.final_status is not None, timeout=30000)
+    assert panel.final_status == "completed"
+    data = read_session(new)
+    assert data.rows("trials") == 6 and data.attrs["status"] == "completed"
+    np.testing.assert_allclose(panel.plots.re_points.getData()[1], data.tables["trials"]["re"])
+    assert read_session(old).attrs["status"] == "aborted"
