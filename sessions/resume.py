@@ -1,10 +1,12 @@
-"""Resuming a simulated session that was interrupted (killed, crashed, aborted).
+"""Resuming a session that was interrupted (killed, crashed, aborted, glove lost).
 
 The interrupted file is never modified: everything it holds up to its last completed trial is
-copied into a new file, which then continues with the next trial. The participant's hidden
-state is restored from the file (W_hat from /truth, the hand from the last glove sample, the
-clock from the last stamp); its random stream is re-seeded from (seed, trials done), so a
-resumed session is statistically, not bit-for-bit, the same as an uninterrupted one.
+copied into a new file, which then continues with the next trial, with the same glove source
+and settings (from the file's config_toml), skipping calibration and familiarization. For the
+simulated participant the hidden state is restored from the file too (W_hat from /truth, the
+hand from the last glove sample, the clock from the last stamp); its random stream is re-seeded
+from (seed, trials done), so a resumed simulation is statistically, not bit-for-bit, the same
+as an uninterrupted one. The estimator continues from its checkpoint (``restore``).
 """
 from __future__ import annotations
 
@@ -17,9 +19,10 @@ from core.calibration import Mapping
 from core.curriculum import TrialSummary
 from core.errors import SessionFileError
 from core.game import target_index
+from hardware.simulated import SimulatedParticipant
 from sessions.config import resolve
 from sessions.session_file import SessionData, read_session
-from sessions.simulate import Session, build_simulated
+from sessions.simulate import Session, build_session
 
 COPIED_GROUPS = ("calibration", "trials", "decisions", "truth", "estimates", "events")
 
@@ -64,7 +67,18 @@ def _kept_stream(d: SessionData, n_done: int):
     return {k: v[keep] for k, v in s.items()}
 
 
-def resume_simulated(old: str | Path, new: str | Path, estimator=None, listeners=()) -> Session:
+def _restore_participant(p: SimulatedParticipant, d: SessionData, stream, seed, n_done, t_last):
+    p.rng = np.random.default_rng(np.random.SeedSequence([seed, 104729, n_done]))
+    truth = d.tables.get("truth")
+    if truth is not None and d.rows("truth"):
+        p.w_hat = np.array(truth["w_hat"][-1], dtype=float)
+    if stream is not None:
+        p.q = np.array(stream["q"][-1], dtype=float)
+        p.k = int(round(t_last / p.dt)) + 1
+
+
+def resume_session(old: str | Path, new: str | Path, estimator=None, listeners=(),
+                   **runner_options) -> Session:
     """Build a session that continues ``old`` into the new file ``new`` (nothing runs yet)."""
     d = read_session(old)
     if d.attrs.get("status") == "completed":
@@ -77,8 +91,8 @@ def resume_simulated(old: str | Path, new: str | Path, estimator=None, listeners
     mapping = _mapping(d)
     history = completed_history(d)
     n_done = len(history)
-    session = build_simulated(config, new, estimator=estimator, listeners=listeners,
-                              extra_attrs={"resumed_from": str(Path(old).resolve())})
+    session = build_session(config, new, estimator=estimator, listeners=listeners,
+                            extra_attrs={"resumed_from": str(Path(old).resolve())}, **runner_options)
     w = session.writer
     stream = _kept_stream(d, n_done)
     if stream is not None:
@@ -96,15 +110,12 @@ def resume_simulated(old: str | Path, new: str | Path, estimator=None, listeners
              message=[f"resumed from {Path(old).name} after {n_done} completed trials"])
     w.flush()
 
-    p = session.participant
-    seed = int(config["session.seed"])
-    p.rng = np.random.default_rng(np.random.SeedSequence([seed, 104729, n_done]))
-    truth = d.tables.get("truth")
-    if truth is not None and d.rows("truth"):
-        p.w_hat = np.array(truth["w_hat"][-1], dtype=float)
-    if stream is not None:
-        p.q = np.array(stream["q"][-1], dtype=float)
-        p.k = int(round(t_last / p.dt)) + 1
+    if isinstance(session.source, SimulatedParticipant):
+        _restore_participant(session.source, d, stream, int(config["session.seed"]), n_done, t_last)
     session.runner.mapping = mapping
     session.runner.continue_from(history, estimator_state=d)
     return session
+
+
+#: The name the GUI and the estimator tests use (any glove source resumes the same way).
+resume_simulated = resume_session

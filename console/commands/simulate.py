@@ -94,7 +94,7 @@ def run(args) -> int:
     if not args.quiet:
         print(f"  ready in {warm:.1f} s", flush=True)
     if args.resume:
-        from sessions.resume import resume_simulated
+        from sessions.resume import resume_session
 
         if Path(args.resume).resolve() == out.resolve():
             raise ConfigError("--resume FILE and --out must differ: the interrupted file is kept as it is")
@@ -102,7 +102,7 @@ def run(args) -> int:
             raise ConfigError("--resume continues with the interrupted session's own settings; "
                               "drop the other options")
         config = _config_of(args.resume)
-        session = resume_simulated(args.resume, out, estimator=make_estimator(config),
+        session = resume_session(args.resume, out, estimator=make_estimator(config),
                                    listeners=(progress,))
     else:
         config = _resolved(args)
