@@ -11,7 +11,7 @@ from core.filter import FilterSettings, ParticleFilter
 from sessions.config import resolve
 from sessions.estimation import ParticleFilterEstimator, make_estimator
 from sessions.resources import load_preset
-from sessions.resume import resume_simulated
+from sessions.resume import resume_session
 from sessions.runner import TrialData
 from sessions.session_file import read_session
 from sessions.simulate import build_simulated
@@ -120,7 +120,7 @@ def test_an_interrupted_session_resumes_with_the_filter_state(tmp_path):
     before = read_session(old)
     done = int(before.fixed["estimator/trials_done"])
     assert 3 <= done < 6
-    resumed = resume_simulated(old, tmp_path / "new.h5", estimator=make_estimator(cfg))
+    resumed = resume_session(old, tmp_path / "new.h5", estimator=make_estimator(cfg))
     assert resumed.runner.run() == "completed"
     d = read_session(tmp_path / "new.h5")
     assert d.fixed["estimator/trials_done"] == 6
