@@ -506,9 +506,11 @@ class SessionRunner:
         k, current = self._resume_at or (0, START_TARGET)
         max_samples = int(np.ceil(self.config["protocol.max_trial_s"] / 0.01)) + 1
         future = self._submit_plan(k, current)
+        breaks_done = set()
         while k < total:
             block = k // self.per_block
-            if k > 0 and k % self.per_block == 0:
+            if k > 0 and k % self.per_block == 0 and block not in breaks_done:
+                breaks_done.add(block)  # once, even when the block's first trial is repeated
                 self._block_break(block)
             self._wait_while_paused(self.config["glove.read_timeout_s"])
             decision, planning_ms, waited_ms = self._take_decision(k, current, future)
