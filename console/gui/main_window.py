@@ -26,8 +26,8 @@ from plugins import registry
 from sessions.estimation import make_estimator
 from console.commands.simulate import _config_of
 from sessions.resources import load_postures
-from sessions.resume import resume_simulated
-from sessions.simulate import build_simulated
+from sessions.resume import resume_session
+from sessions.simulate import build_session
 
 
 class MainWindow(QMainWindow):
@@ -87,12 +87,12 @@ class MainWindow(QMainWindow):
     def begin_session(self, config, out: Path) -> None:
         """Build the session and open the calibration wizard; errors go back to the setup."""
         try:
-            session = build_simulated(config, out, estimator=make_estimator(config))
+            session = build_session(config, out, estimator=make_estimator(config), pause_at_breaks=True)
         except ConsoleError as exc:
             self.setup.show_error(str(exc))
             return
         bridge = self._bridge(session)
-        monitor = GloveMonitor(session.participant, config["calibration.settle_s"],
+        monitor = GloveMonitor(session.source, config["calibration.settle_s"],
                                config["calibration.hold_s"], config["glove.read_timeout_s"])
         self.prepared = PreparedSession(session, config, out, bridge, monitor)
         self.wizard = CalibrationWizard(session.runner, monitor, load_postures(),
@@ -103,18 +103,17 @@ class MainWindow(QMainWindow):
         self.wizard.start()
 
     def _bridge(self, session) -> RunnerBridge:
-        """Connect a built session to the GUI: its news as signals; breaks wait for the
-        experimenter."""
-        bridge = RunnerBridge(truth=getattr(session.participant, "truth", None), parent=self)
+        """Connect a built session's news to the GUI as signals (with the simulated
+        participant's truth when it has one)."""
+        bridge = RunnerBridge(truth=getattr(session.source, "truth", None), parent=self)
         session.runner.listeners.append(bridge.listener)
-        session.runner.pause_at_breaks = True
         return bridge
 
     def resume_session(self, old: Path, new: Path) -> None:
-        """Continue an interrupted simulated session into ``new`` with its own settings."""
+        """Continue an interrupted session into ``new`` with its own glove and settings."""
         try:
             config = _config_of(old)
-            session = resume_simulated(old, new, estimator=make_estimator(config))
+            session = resume_session(old, new, estimator=make_estimator(config), pause_at_breaks=True)
         except ConsoleError as exc:
             self.setup.show_error(f"{old.name} cannot be resumed: {exc}")
             return

@@ -29,11 +29,11 @@ STATUS_EVERY = 30  #: polls between status bar refreshes (about 2 Hz)
 
 @dataclass
 class PreparedSession:
-    """A built session that has not run yet: the simulated session (runner, participant,
-    writer) from :func:`sessions.simulate.build_simulated` or
-    :func:`sessions.resume.resume_simulated`, its config, the file, the bridge carrying its
-    news, the glove monitor the wizard used (None for a resumed session, which keeps its
-    calibration) and, when resumed, the interrupted file."""
+    """A built session that has not run yet: the session (runner, glove source, writer) from
+    :func:`sessions.simulate.build_session` or :func:`sessions.resume.resume_session`, its
+    config, the file, the bridge carrying its news, the glove monitor the wizard used (None
+    for a resumed session, which keeps its calibration) and, when resumed, the interrupted
+    file."""
 
     session: object
     config: object

@@ -22,6 +22,7 @@ from PySide6.QtWidgets import (QCheckBox, QComboBox, QFileDialog, QFormLayout, Q
                                QPushButton, QSpinBox, QVBoxLayout, QWidget)
 
 from core.errors import ConfigError, SessionFileError
+from hardware.dk1.driver import find_ports
 from plugins import registry
 from sessions import config as cfg
 from sessions.resources import preset_names
@@ -29,15 +30,10 @@ from sessions.session_file import read_session
 
 PSEUDONYM = re.compile(r"^[A-Za-z0-9_-]{1,32}$")
 
-#: Glove sources the setup offers: config value -> (label, why it is unavailable or None).
-GLOVES = {
-    "simulated": ("Simulated participant", None),
-    "dk1": ("SenseGlove DK1 (not available yet)",
-            "a DK1 session cannot be assembled in this build: the glove layer (issue #5) has not "
-            "landed a session builder for it"),
-    "replay": ("Replay of a recording (not available yet)",
-               "replaying a recording is not available in this build (issue #5)"),
-}
+#: Glove sources the setup offers: config value (glove.source) -> label.
+GLOVES = {"simulated": "Simulated participant", "dk1": "SenseGlove DK1",
+          "replay": "Replay of a recording (.mat, session .h5, .dk1raw)"}
+AUTO_PORT = "find the DK1 by its USB id"
 
 
 def check_pseudonym(text: str) -> str | None:
@@ -118,18 +114,36 @@ class SetupForm(QWidget):
         form.addRow("Curriculum settings", self.settings)
 
         self.glove = QComboBox()
-        for key, (label, unavailable) in GLOVES.items():
+        for key, label in GLOVES.items():
             self.glove.addItem(label, key)
-            if unavailable:
-                item = self.glove.model().item(self.glove.count() - 1)
-                item.setEnabled(False)
-                item.setToolTip(unavailable)
-        self.realtime = QCheckBox("pace the simulated glove at 100 Hz (off: as fast as the CPU allows)")
+        self.realtime = QCheckBox("real time: 100 Hz of wall time (off: as fast as the CPU allows)")
         self.realtime.setChecked(True)
+        self.port = QComboBox()
+        self.port.setToolTip("serial port of the DK1 (/dev/ttyACM*; your user must be in group dialout)")
+        refresh = QPushButton("Find ports")
+        refresh.clicked.connect(self.refresh_ports)
+        self.dk1_row = QWidget()
+        dk1 = QHBoxLayout(self.dk1_row)
+        dk1.setContentsMargins(0, 0, 0, 0)
+        dk1.addWidget(QLabel("port"))
+        dk1.addWidget(self.port, 1)
+        dk1.addWidget(refresh)
+        self.replay_path = QLineEdit()
+        self.replay_path.setPlaceholderText("recording to play as the glove")
+        browse_replay = QPushButton("Browse...")
+        browse_replay.clicked.connect(self._browse_replay)
+        self.replay_row = QWidget()
+        replay = QHBoxLayout(self.replay_row)
+        replay.setContentsMargins(0, 0, 0, 0)
+        replay.addWidget(self.replay_path, 1)
+        replay.addWidget(browse_replay)
         glove_row = QVBoxLayout()
         glove_row.addWidget(self.glove)
+        glove_row.addWidget(self.dk1_row)
+        glove_row.addWidget(self.replay_row)
         glove_row.addWidget(self.realtime)
         form.addRow("Glove", glove_row)
+        self.refresh_ports()
 
         self.model = QComboBox()
         self.model.addItems(preset_names())
@@ -219,6 +233,7 @@ class SetupForm(QWidget):
         self.glove.currentIndexChanged.connect(self._glove_changed)
         self._interrupted.connect(self._show_interrupted, Qt.QueuedConnection)
         self._fill_from(cfg.resolve())
+        self._glove_changed()
         self.suggest_output()
 
     # -- form <-> configuration ---------------------------------------------------------------
@@ -231,8 +246,7 @@ class SetupForm(QWidget):
             raise ConfigError(f"the config names curriculum '{curriculum}', which is not installed "
                               f"(known: {known})")
         source = config["glove.source"]
-        if GLOVES[source][1]:
-            raise ConfigError(f"the config asks for glove.source = \"{source}\", but {GLOVES[source][1]}")
+        glove = config.data.get("glove", {})
         self.pseudonym.setText(config["session.participant"])
         self.curriculum.setCurrentText(curriculum)
         model = config["session.model"]
@@ -243,6 +257,11 @@ class SetupForm(QWidget):
         self.blocks.setValue(int(config["protocol.blocks"]))
         self.trials.setValue(int(config["protocol.trials_per_block"]))
         self.glove.setCurrentIndex(self.glove.findData(source))
+        port = glove.get("dk1", {}).get("port")
+        if port and self.port.findData(port) < 0:
+            self.port.addItem(str(port), str(port))
+        self.port.setCurrentIndex(self.port.findData(port) if port else 0)
+        self.replay_path.setText(str(glove.get("replay", {}).get("path", "")))
         self.realtime.setChecked(bool(config["glove.realtime"]))
         settings = config["curriculum.settings"]
         self.settings.setPlainText(tomli_w.dumps(settings) if settings else "")
@@ -253,6 +272,13 @@ class SetupForm(QWidget):
             settings = tomllib.loads(self.settings.toPlainText())
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"the curriculum settings are not valid TOML: {exc}") from None
+        glove = {"glove.source": self.glove.currentData(), "glove.realtime": self.realtime.isChecked()}
+        if glove["glove.source"] == "dk1" and self.port.currentData():
+            glove["glove.dk1.port"] = self.port.currentData()
+        if glove["glove.source"] == "replay":
+            if not self.replay_path.text().strip():
+                raise ConfigError("Choose the recording to replay as the glove.")
+            glove["glove.replay.path"] = self.replay_path.text().strip()
         return {
             "session.participant": self.pseudonym.text().strip(),
             "session.curriculum": self.curriculum.currentText(),
@@ -260,9 +286,8 @@ class SetupForm(QWidget):
             "session.seed": self.seed.value(),
             "protocol.blocks": self.blocks.value(),
             "protocol.trials_per_block": self.trials.value(),
-            "glove.source": self.glove.currentData(),
-            "glove.realtime": self.realtime.isChecked(),
             "curriculum.settings": settings,
+            **glove,
         }
 
     def collect(self):
@@ -318,7 +343,26 @@ class SetupForm(QWidget):
         self.start.setEnabled(not busy)
 
     def _glove_changed(self):
-        self.realtime.setEnabled(self.glove.currentData() == "simulated")
+        kind = self.glove.currentData()
+        self.dk1_row.setVisible(kind == "dk1")
+        self.replay_row.setVisible(kind == "replay")
+        self.realtime.setVisible(kind != "dk1")
+
+    def refresh_ports(self) -> None:
+        """List the serial ports with a DK1's USB id (the choice "by USB id" finds it at start)."""
+        current = self.port.currentData()
+        self.port.clear()
+        self.port.addItem(AUTO_PORT, None)
+        for device in find_ports():
+            self.port.addItem(device, device)
+        index = self.port.findData(current)
+        self.port.setCurrentIndex(max(index, 0))
+
+    def _browse_replay(self):
+        path, _ = QFileDialog.getOpenFileName(self, "Recording to replay", "",
+                                              "Recordings (*.mat *.h5 *.dk1raw)")
+        if path:
+            self.replay_path.setText(path)
 
     def suggest_output(self):
         if not self._out_auto:

@@ -68,11 +68,21 @@ def test_bad_curriculum_settings_are_refused_before_any_file_is_made(qtbot, wind
     assert form.settings.toPlainText() == "horizon = \n"
 
 
-def test_only_the_glove_sources_that_can_run_are_offered(window):
-    model = window.setup.glove.model()
-    enabled = {window.setup.glove.itemData(i): model.item(i).isEnabled() for i in range(model.rowCount())}
-    assert enabled == {"simulated": True, "dk1": False, "replay": False}
-    assert "not available" in window.setup.glove.itemText(1)
+def test_each_glove_source_shows_its_own_settings(qtbot, window, short_config, tmp_path):
+    form = window.setup
+    assert [form.glove.itemData(i) for i in range(form.glove.count())] == ["simulated", "dk1", "replay"]
+    form.glove.setCurrentIndex(form.glove.findData("dk1"))
+    assert not form.dk1_row.isHidden() and form.replay_row.isHidden() and form.realtime.isHidden()
+    assert form.port.itemText(0) == "find the DK1 by its USB id"
+    form.glove.setCurrentIndex(form.glove.findData("replay"))
+    assert form.dk1_row.isHidden() and not form.replay_row.isHidden()
+    set_up(qtbot, window, short_config, tmp_path / "P003.h5")
+    form.glove.setCurrentIndex(form.glove.findData("replay"))
+    click_start(qtbot, window)
+    assert "Choose the recording to replay" in form.message.text()
+    form.replay_path.setText(str(tmp_path / "missing.mat"))
+    click_start(qtbot, window)
+    assert "missing.mat" in form.message.text() and window.wizard is None
 
 
 def test_start_waits_for_the_numba_warm_up(qtbot):
