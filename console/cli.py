@@ -13,7 +13,7 @@ import sys
 from core.errors import ConsoleError
 
 #: Subcommand modules, in the order ``--help`` lists them.
-COMMANDS = ["simulate", "study", "inspect", "filters", "fake_dk1"]
+COMMANDS = ["simulate", "study", "inspect", "filters", "fake_dk1", "analyze", "fit"]
 
 
 def _load_commands():

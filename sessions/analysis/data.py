@@ -1,0 +1,206 @@
+"""Participants' trials from our session files and from the public Kamboj et al. ``.mat`` data.
+
+Both kinds of input become a :class:`Participant`: the mapping (C, Phi, W) and one
+:class:`Trial` per completed training trial with its samples (time in s from the trial's first
+sample, cursor in game units, joint angles in rad), its start and target (indices into
+:data:`core.game.TARGETS`), block, SoT and RE. ``analyze`` and ``fit`` read only this.
+
+Choices:
+
+- Session files: a trial is a row of ``/trials`` whose ``interrupted`` flag is 0; its samples
+  are the ``/stream`` rows with that trial index and a time stamp at or after the row's
+  ``t_start`` (an interrupted attempt of the same trial comes earlier and is left out). SoT
+  and RE are the recorded values. FME per trial is the particle filter's estimate
+  (``/estimates/fme_mean``) when every trial has one, otherwise the simulated participant's
+  true FME (``/truth/fme``), otherwise none.
+- ``.mat`` data: block b, trial j of ``data_all``; W = C Phi^+ (C is not exactly W Phi in that
+  file); SoT and RE are computed with :mod:`core.game` on the recorded samples. The group is
+  ``random`` (the 2024 study's targets are a random sequence), the name is the file stem.
+- Repeated time stamps are kept as recorded; consumers that interpolate use
+  :func:`unique_times`.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from core.errors import SessionFileError
+from core.game import TARGETS, reach_error, straightness, target_index
+from sessions.analysis.extras import AnalysisError
+
+MAT_GROUP = "random"  #: group of the public .mat participant (a random target sequence)
+
+
+@dataclass
+class Trial:
+    """One completed training trial. ``index``: 0-based position in the session; ``block``:
+    0-based; ``start``/``target``: indices into TARGETS; ``t`` (T,) s from the first sample,
+    ``x`` (T, 2) game units, ``q`` (T, n) rad; ``sot`` dimensionless, ``re`` game units."""
+
+    index: int
+    block: int
+    start: int
+    target: int
+    t: np.ndarray
+    x: np.ndarray
+    q: np.ndarray
+    sot: float
+    re: float
+
+    @property
+    def pair(self) -> str:
+        """The target pair as "start->target" (indices into TARGETS)."""
+        return f"{self.start}->{self.target}"
+
+
+@dataclass
+class Participant:
+    """One session of one participant: its mapping, trials and FME per trial.
+
+    ``C`` (2, n) game units per rad, ``phi`` (4, n), ``W`` (2, 4); ``fme`` (trials,) or None,
+    ``fme_kind`` "estimated" (particle filter), "true" (simulated participant) or "".
+    """
+
+    name: str
+    group: str
+    source: Path
+    C: np.ndarray
+    phi: np.ndarray
+    W: np.ndarray
+    trials: list[Trial] = field(default_factory=list)
+    fme: np.ndarray | None = None
+    fme_kind: str = ""
+
+    @property
+    def n_joints(self) -> int:
+        return self.C.shape[1]
+
+
+def unique_times(t: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Drop samples whose time stamp repeats the previous one (keeping the last of each run),
+    so that ``t`` is strictly increasing for interpolation. ``values`` is (T, ...)."""
+    t = np.asarray(t, dtype=float)
+    keep = np.ones(len(t), dtype=bool)
+    keep[:-1] = np.diff(t) > 0
+    return t[keep], np.asarray(values)[keep]
+
+
+def load_mat(path: str | Path) -> Participant:
+    """The public Kamboj et al. participant: ``data_save`` with C, Phi and data_all (blocks x trials)."""
+    from scipy.io import loadmat
+
+    path = Path(path)
+    try:
+        data = loadmat(path, squeeze_me=True, struct_as_record=False)["data_save"]
+        C = np.asarray(data.C, dtype=float)
+        phi = np.asarray(data.Phi, dtype=float)
+        grid = np.atleast_2d(np.asarray(data.data_all, dtype=object))
+    except (KeyError, AttributeError, ValueError, NotImplementedError, OSError) as exc:
+        raise AnalysisError(f"{path} is not the Kamboj et al. data (a struct data_save with C, Phi "
+                            f"and data_all): {exc}") from None
+    if phi.shape[0] != 4 or C.shape != (2, phi.shape[1]):
+        raise AnalysisError(f"{path}: C {C.shape} and Phi {phi.shape} do not fit together")
+    trials = []
+    for b in range(grid.shape[0]):
+        for j in range(grid.shape[1]):
+            tr = grid[b, j]
+            q = np.asarray(tr.q, dtype=float).T
+            x = np.asarray(tr.x, dtype=float).T
+            t = np.asarray(tr.time, dtype=float).ravel()
+            t = t - t[0]
+            start, target = target_index(tr.startPt), target_index(tr.endPt)
+            trials.append(Trial(len(trials), b, start, target, t, x, q,
+                                straightness(x, TARGETS[start], TARGETS[target]),
+                                reach_error(t, x, TARGETS[target])))
+    return Participant(path.stem, MAT_GROUP, path, C, phi, C @ np.linalg.pinv(phi), trials)
+
+
+def load_session(path: str | Path) -> Participant:
+    """A Curriculum Console session file (layout in docs/session-file.md)."""
+    from sessions.session_file import read_session
+
+    path = Path(path)
+    data = read_session(path)
+    cal, tr, st = data.fixed, data.tables.get("trials", {}), data.tables.get("stream", {})
+    C, phi, W = (np.asarray(cal.get(f"calibration/{k}", np.nan), dtype=float) for k in ("C", "Phi", "W"))
+    if C.ndim != 2 or not np.all(np.isfinite(C)) or not np.all(np.isfinite(phi)):
+        raise AnalysisError(f"{path} has no calibration (its mapping is NaN): the session ended "
+                            "before calibration finished; leave it out of the analysis")
+    if not tr or not st:
+        raise AnalysisError(f"{path} holds no trials; leave it out of the analysis")
+    n_rows = data.rows("trials")
+    interrupted = np.asarray(tr.get("interrupted", np.zeros(n_rows)), dtype=bool)
+    s_trial = np.asarray(st["trial"])
+    s_t, s_q, s_x = np.asarray(st["t"]), np.asarray(st["q"]), np.asarray(st["x"])
+    order = np.argsort(s_trial, kind="stable")
+    sorted_trial = s_trial[order]
+    trials = []
+    for row in np.flatnonzero(~interrupted):
+        k = len(trials)
+        lo, hi = np.searchsorted(sorted_trial, [k, k + 1])
+        idx = order[lo:hi]
+        idx = idx[s_t[idx] >= tr["t_start"][row] - 1e-9]
+        if len(idx) == 0:
+            data.problems.append(f"trial {k + 1} has no samples in /stream")
+            break  # a crash cut the stream short; later rows cannot be complete either
+        t = s_t[idx] - s_t[idx[0]]
+        start, target = target_index(tr["start"][row]), target_index(tr["target"][row])
+        trials.append(Trial(k, int(tr["block"][row]), start, target, t, s_x[idx], s_q[idx],
+                            float(tr["sot"][row]), float(tr["re"][row])))
+    if not trials:
+        raise AnalysisError(f"{path} holds no completed trials; leave it out of the analysis")
+    fme, kind = None, ""
+    est = data.tables.get("estimates", {})
+    if est and len(est["fme_mean"]) >= len(trials):
+        order_e = np.argsort(np.asarray(est["trial"]), kind="stable")
+        fme, kind = np.asarray(est["fme_mean"], dtype=float)[order_e][:len(trials)], "estimated"
+    elif data.tables.get("truth") and len(data.tables["truth"]["fme"]) >= len(trials):
+        fme, kind = np.asarray(data.tables["truth"]["fme"], dtype=float)[:len(trials)], "true"
+    name = str(data.attrs.get("participant", "") or path.stem)
+    group = str(data.attrs.get("curriculum", "") or "unknown")
+    return Participant(name, group, path, C, phi, W, trials, fme, kind)
+
+
+def load(path: str | Path) -> Participant:
+    """A session file (.h5/.hdf5) or the public .mat data, by its suffix."""
+    path = Path(path)
+    if not path.exists():
+        raise AnalysisError(f"{path} does not exist; give session files (.h5) or the public .mat data")
+    if path.suffix.lower() == ".mat":
+        return load_mat(path)
+    try:
+        return load_session(path)
+    except SessionFileError:
+        raise
+    except (KeyError, ValueError, IndexError) as exc:
+        raise AnalysisError(f"{path}: the session file lacks what the analysis needs ({exc})") from None
+
+
+def load_many(paths) -> list[Participant]:
+    """Load every input; participants sharing a pseudonym (simulated sessions all start as
+    P001) are told apart by their file name, "P001/run3"."""
+    parts = [load(p) for p in paths]
+    if not parts:
+        raise AnalysisError("no input files given")
+    names = [p.name for p in parts]
+    for p in parts:
+        if names.count(p.name) > 1:
+            p.name = f"{p.name}/{p.source.stem}"
+    names = [p.name for p in parts]
+    dup = {n for n in names if names.count(n) > 1}
+    if dup:
+        raise AnalysisError(f"the same session is given twice ({', '.join(sorted(dup))}); give each file once")
+    return parts
+
+
+def block_count(participants) -> int:
+    """Largest number of blocks any participant played."""
+    return max((max(t.block for t in p.trials) + 1 for p in participants), default=0)
+
+
+def trial_duration(trial: Trial) -> float:
+    """Seconds from the first to the last sample of a trial."""
+    return float(trial.t[-1] - trial.t[0]) if len(trial.t) else math.nan
