@@ -11,7 +11,7 @@ def make_app():
 
     app = QApplication.instance() or QApplication(sys.argv[:1])
     app.setApplicationName("Curriculum Console")
-    pg.setConfigOptions(antialias=True)
+    pg.setConfigOptions(antialias=False)  # plots repaint about 3 x faster (see console.gui.plots)
     return app
 
 

@@ -9,6 +9,11 @@ last decision's candidates with their probabilities and Q values.
 All data live in :class:`SkillSeries`; the live session appends to it (``add_*``), a review
 fills it from the file (:meth:`SkillSeries.from_session`), and :meth:`LivePlots.redraw` turns
 it into plot data, so the two paths draw the same thing.
+
+Cost: a trial brings three pieces of news (trial, decision, estimate) within a few tens of
+milliseconds; they are coalesced into one redraw (``COALESCE_MS`` later), and the plots are
+drawn without antialiasing (:func:`console.gui.app.make_app`), which keeps a redraw and repaint
+of a full 480-trial session near 40 ms on the GUI thread instead of about 150 ms.
 """
 from __future__ import annotations
 
@@ -16,13 +21,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6.QtCore import Qt
+from PySide6.QtCore import Qt, QTimer
 
 from core.game import TARGETS, target_index
 
 #: The W_hat entries that carry the cursor axes (W = [[0,1,0,0],[0,0,1,0]] after calibration).
 CURSOR_ENTRIES = ((0, 1), (1, 2))
 COLORS = ("#1f77b4", "#d62728")
+COALESCE_MS = 40  #: news of one trial arriving within this is drawn once
 TRUE = "#ff7f0e"
 
 
@@ -190,21 +196,40 @@ class LivePlots(pg.GraphicsLayoutWidget):
         self.ci.layout.setRowStretchFactor(0, 3)
         self.ci.layout.setRowStretchFactor(1, 3)
         self.ci.layout.setRowStretchFactor(2, 2)
+        self._dirty = set()
+        self._coalesce = QTimer(self)
+        self._coalesce.setSingleShot(True)
+        self._coalesce.setInterval(COALESCE_MS)
+        self._coalesce.timeout.connect(self.flush)
 
     # -- feeding ------------------------------------------------------------------------------
     def add_trial(self, news) -> None:
         self.series.add_trial(news)
-        self.redraw()
+        self._later("series")
 
     def add_estimate(self, estimate) -> None:
         k, row = estimate
         self.series.add_estimate(k, row)
-        self.redraw()
+        self._later("series")
 
     def show_decision(self, news) -> None:
         k, decision, planning_ms, _waited = news
         self.series.set_decision(k, decision, planning_ms)
-        self.redraw_decision()
+        self._later("decision")
+
+    def _later(self, what: str) -> None:
+        self._dirty.add(what)
+        if not self._coalesce.isActive():
+            self._coalesce.start()
+
+    def flush(self) -> None:
+        """Draw the news not drawn yet (the coalescing timer calls it; so does the end)."""
+        self._coalesce.stop()
+        dirty, self._dirty = self._dirty, set()
+        if "series" in dirty:
+            self.redraw()
+        if "decision" in dirty:
+            self.redraw_decision()
 
     def show_series(self, series: SkillSeries) -> None:
         """Replace everything by ``series`` (a review of a file)."""

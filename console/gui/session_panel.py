@@ -229,9 +229,11 @@ class SessionPanel(QWidget):
     def pause(self) -> None:
         self.prepared.runner.pause()
         self.note("pause requested (takes effect at the end of the running trial)")
+        self.poll()
 
     def resume(self) -> None:
         self.prepared.runner.resume()
+        self.poll()
 
     def confirm_abort(self) -> None:
         answer = QMessageBox.question(
@@ -301,6 +303,7 @@ class SessionPanel(QWidget):
 
     def _end(self, status, error):
         self.timer.stop()
+        self.plots.flush()
         self.final_status = status
         self.poll()
         n = len(self.prepared.runner.history)

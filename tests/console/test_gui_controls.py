@@ -54,10 +54,11 @@ def test_pause_holds_the_session_resume_continues_abort_keeps_the_file(qtbot, wi
     assert "no estimator" in window.status_labels["ess"].text()
     assert all(t.isVisible() for t in panel.plots.no_estimator)
     qtbot.mouseClick(panel.pause_button, Qt.LeftButton)
-    qtbot.waitUntil(panel.resume_button.isEnabled, timeout=30000)
-    assert panel.message.text() == "Paused. Click Resume to continue."
+    assert panel.resume_button.isEnabled()  # (a pause not yet in effect can be taken back)
+    qtbot.waitUntil(lambda: panel.message.text() == "Paused. Click Resume to continue.", timeout=30000)
     assert panel.game.state.message == "Paused"
-    held = trials_shown(panel)
+    held = len(panel.prepared.runner.history)
+    qtbot.waitUntil(lambda: trials_shown(panel) == held, timeout=5000)
     qtbot.wait(300)
     assert trials_shown(panel) == held == len(panel.prepared.runner.history)
     qtbot.mouseClick(panel.resume_button, Qt.LeftButton)

@@ -1,0 +1,142 @@
+"""GUI event-loop latency while a real-time simulated session runs (issue #6).
+
+The real console (``MainWindow``) runs a session with the simulated participant paced at
+100 Hz, SNMPC planning (P = 4, its default 24 Monte Carlo samples) and the particle filter
+(its default N = 1000), calibrated through the wizard like an experimenter would, only faster.
+Meanwhile a 1 ms precise QTimer ticks on the GUI thread; the latency of one tick is how much
+later than 1 ms after the previous one it fires (the time an input event would wait). The
+figures are reported per phase: calibration (wizard with live glove display) and training
+(game at 60 Hz, plots per trial, planner and filter working in their threads).
+
+    QT_QPA_PLATFORM=offscreen python benchmarks/bench_gui_latency.py [--seconds 60]
+
+Target: 99th percentile under 50 ms in training.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+CONFIG = """\
+[session]
+participant = "B001"
+curriculum = "snmpc"
+
+[protocol]
+blocks = 1
+trials_per_block = 1000
+familiarization_s = 2.0
+max_trial_s = 6.0
+
+[calibration]
+hold_s = 0.5
+settle_s = 0.45
+
+[glove]
+realtime = true
+"""
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=60.0, help="seconds of training measured")
+    args = parser.parse_args(argv)
+
+    from PySide6.QtCore import Qt, QTimer
+
+    from console.gui.app import make_app
+    from console.gui.main_window import MainWindow
+    from console.gui.wizard import PosturePage
+
+    app = make_app()
+    folder = Path(tempfile.mkdtemp(prefix="bench-gui-"))
+    (folder / "bench.toml").write_text(CONFIG)
+    window = MainWindow(warm_up=True)
+    window.show()
+    samples: dict[str, list[float]] = {"calibration": [], "training": []}
+    state = {"last": None, "phase": "start-up", "train_t0": None, "trials": 0}
+
+    def tick():
+        now = time.perf_counter()
+        if state["last"] is not None and state["phase"] in samples:
+            samples[state["phase"]].append(max(0.0, (now - state["last"]) * 1e3 - 1.0))
+        state["last"] = now
+
+    probe = QTimer()
+    probe.setTimerType(Qt.PreciseTimer)
+    probe.setInterval(1)
+    probe.timeout.connect(tick)
+    probe.start()
+
+    def drive():
+        """The experimenter: set up, click through the wizard, start, stop after the time."""
+        form, wizard, panel = window.setup, window.wizard, window.panel
+        if state["phase"] == "start-up" and form.start.isEnabled():
+            form.config_path.setText(str(folder / "bench.toml"))
+            form.apply_config_file()
+            form.output.setText(str(folder / "bench.h5"))
+            form.request_start()
+            state["phase"] = "calibration"
+        elif state["phase"] == "calibration" and wizard is not None:
+            page = wizard.currentPage()
+            if isinstance(page, PosturePage):
+                if page.samples is None and not page.recording:
+                    page.record.click()
+                elif page.isComplete():
+                    wizard.next()
+            elif wizard.mapping_page.mapping is not None:
+                wizard.accept()
+                panel.start_button.click()
+                state["phase"] = "familiarization"
+        elif state["phase"] == "familiarization" and panel.prepared.runner.snapshot().phase == "training":
+            state["phase"] = "training"
+            state["train_t0"] = time.perf_counter()
+        elif state["phase"] == "training" and time.perf_counter() - state["train_t0"] >= args.seconds:
+            state["phase"] = "stopping"
+            panel.abort()
+        elif state["phase"] == "stopping" and panel.final_status is not None:
+            app.quit()
+
+    driver = QTimer()
+    driver.setInterval(50)
+    driver.timeout.connect(drive)
+    driver.start()
+    t0 = time.perf_counter()
+    app.exec()
+    wall = time.perf_counter() - t0
+
+    runner = window.panel.prepared.runner
+    print(f"GUI event-loop latency (lateness of a 1 ms QTimer), real-time simulated session, "
+          f"SNMPC P = 4, particle filter; {wall:.0f} s wall, {len(runner.history)} trials")
+    for phase, values in samples.items():
+        v = np.array(values)
+        if not len(v):
+            continue
+        print(f"  {phase:<12} n = {len(v):6d}  p50 = {np.percentile(v, 50):6.2f} ms  "
+              f"p99 = {np.percentile(v, 99):6.2f} ms  max = {v.max():7.2f} ms")
+    planning = [d for d in _planning_ms(folder / "bench.h5")]
+    if planning:
+        print(f"  SNMPC planning per decision: median {np.median(planning):.0f} ms, "
+              f"max {np.max(planning):.0f} ms over {len(planning)} decisions")
+    train = np.array(samples["training"])
+    ok = len(train) and np.percentile(train, 99) < 50.0
+    print("  target (training p99 < 50 ms):", "met" if ok else "NOT met")
+    return 0 if ok else 1
+
+
+def _planning_ms(path):
+    from sessions.session_file import read_session
+
+    ms = read_session(path).tables.get("decisions", {}).get("planning_ms", [])
+    return [float(m) for m in ms if np.isfinite(m)]
+
+
+if __name__ == "__main__":
+    sys.exit(main())
