@@ -240,11 +240,15 @@ class Progress:
 
 
 def run_study(specs: list[RunSpec], workers: int = 0, progress: bool = True,
-              stream=None) -> list[RunResult]:
+              stream=None, dask: bool = False, scheduler: str | None = None) -> list[RunResult]:
     """Run every spec, ``workers`` at a time (0 = one per core), in the order given.
 
     Configuration mistakes surface before anything runs: every spec's configuration and
     curriculum settings are checked first (ConfigError / PluginError).
+
+    ``dask`` runs the sessions on a local Dask cluster of ``workers`` processes, ``scheduler``
+    on the Dask cluster at that address (the ``cluster`` extra, :mod:`sessions.distributed`);
+    a run depends on its spec alone, so the results are the same whatever runs them.
     """
     import os
 
@@ -254,8 +258,14 @@ def run_study(specs: list[RunSpec], workers: int = 0, progress: bool = True,
         load_preset(spec.model)
         if spec.calibration != SYNTHETIC and spec.calibration not in mappings:
             mappings[spec.calibration] = real_mapping(spec.calibration)
-    workers = workers or os.cpu_count() or 1
     bar = Progress(len(specs), stream) if progress else None
+    if dask or scheduler:
+        from sessions.distributed import DaskExecutor
+
+        with DaskExecutor(scheduler, workers, what="study on Dask") as ex:
+            step = (lambda i, r: bar.step(f"({specs[i].group}, seed {specs[i].seed})")) if bar else None
+            return ex.map(run_one, specs, [mappings.get(s.calibration) for s in specs], on_result=step)
+    workers = workers or os.cpu_count() or 1
     results: list[RunResult | None] = [None] * len(specs)
     with cf.ThreadPoolExecutor(workers, thread_name_prefix="study") as pool:
         futures = {pool.submit(run_one, s, mappings.get(s.calibration)): i for i, s in enumerate(specs)}

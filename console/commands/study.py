@@ -44,6 +44,10 @@ def add_parser(sub):
                    help="run SNMPC without the particle filter (on its open-loop belief)")
     p.add_argument("--threshold", type=float, default=0.2, help="FME threshold (default 0.2)")
     p.add_argument("--workers", type=int, default=0, help="parallel runs (default: one per core)")
+    p.add_argument("--dask", action="store_true",
+                   help="run on a local Dask cluster of --workers processes (needs the cluster extra)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run on the Dask cluster at ADDRESS, e.g. tcp://host:8786 (needs the cluster extra)")
     p.add_argument("--out", required=True, help="folder for runs.csv, summary.csv and fme.png")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=run)
@@ -71,7 +75,8 @@ def run(args) -> int:
                         calibration=args.calibration, seed0=args.seed,
                         plan_ahead=not args.after_trial, estimator=not args.no_estimator,
                         snmpc_settings=settings)
-    results = run_study(specs, workers=args.workers, progress=not args.quiet)
+    results = run_study(specs, workers=args.workers, progress=not args.quiet, dask=args.dask,
+                        scheduler=args.scheduler)
     title = f"participant '{args.model}'" + (f", planner '{args.planner_model}'" if args.planner_model else "")
     if args.calibration != "synthetic":
         title += f", calibration {Path(args.calibration).name}"
