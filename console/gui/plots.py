@@ -188,11 +188,13 @@ class LivePlots(pg.GraphicsLayoutWidget):
         self.decision_bars = pg.BarGraphItem(x=[], height=[], width=0.6, brush=COLORS[0])
         self.decision_plot.addItem(self.decision_bars)
         self.decision_plot.setLabel("left", "probability")
-        self.decision_plot.setYRange(0, 1.15)
+        self.decision_plot.setYRange(0, 1.45)
         self.decision_plot.setXRange(0.4, len(TARGETS) + 0.6)
         self.decision_plot.getAxis("bottom").setTicks(
             [[(k + 1, f"target {target_name(k)}") for k in range(len(TARGETS))]])
         self.decision_labels: list[pg.TextItem] = []
+        for plot in (self.fme_plot, self.w_plot, self.re_plot, self.sot_plot, self.decision_plot):
+            plot.getAxis("left").enableAutoSIPrefix(False)  # FME 0.9, not 900 x 0.001
         self.ci.layout.setRowStretchFactor(0, 3)
         self.ci.layout.setRowStretchFactor(1, 3)
         self.ci.layout.setRowStretchFactor(2, 2)

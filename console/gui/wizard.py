@@ -75,8 +75,8 @@ class HandDrawing(QWidget):
         p = QPainter(self)
         p.setRenderHint(QPainter.Antialiasing)
         p.fillRect(self.rect(), QColor("white"))
-        scale = min(self.width(), self.height()) / 3.2
-        cx, cy = self.width() / 2, self.height() * 0.62
+        scale = min(self.width(), self.height() - 40) / 2.6
+        cx, cy = self.width() / 2, self.height() * 0.58
 
         def pt(x, y):
             return QPointF(cx + x * scale, cy - y * scale)
@@ -96,7 +96,7 @@ class HandDrawing(QWidget):
                 p.drawPolyline([pt(x, y) for x, y in line])
         p.setPen(QColor(90, 90, 90))
         p.drawText(self.rect().adjusted(4, 4, -4, -4), Qt.AlignBottom | Qt.AlignLeft,
-                   "grey: posture (drawn from the posture library)\nblue: glove now")
+                   "grey: the posture (library)\nblue: the glove now")
         p.end()
 
 
