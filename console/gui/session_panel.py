@@ -355,8 +355,9 @@ class SessionPanel(QWidget):
     def _update_status(self) -> None:
         source = self.prepared.runner.source
         st = source.status()
-        self.status_labels["glove"].setText(
-            f"glove: {source.describe()}, {'connected' if st.connected else 'DISCONNECTED'}")
+        state = ("released (session over)" if self.final_status is not None
+                 else "connected" if st.connected else "DISCONNECTED")
+        self.status_labels["glove"].setText(f"glove: {source.describe()}, {state}")
         self.status_labels["packets"].setText(
             f"packets/s: {st.packets_per_s:.0f}" if st.frames else
             ("packets/s: virtual clock" if source.virtual_clock else "packets/s: not reported"))
