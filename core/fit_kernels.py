@@ -1,0 +1,101 @@
+"""Kernels for fitting the HML model to recorded sessions: whole sessions of fixed-length
+trials in the synergy reduction, with the fit's per-trial metrics.
+
+A model trial lasts exactly as long as the participant's trial did (the paper's appendix: "the
+duration of each trial of the HML model was consistent with the human experiment data"), so it
+runs a fixed number of samples instead of stopping at capture. Within a trial the steps, the
+noise draws and their order are those of :func:`core.rollout.synergy_trial` (the two agree
+sample for sample until that one captures). W_hat carries over from trial to trial; the
+cursor starts every trial where the participant's did, so that trajectories compare trial by
+trial. Units: game units for the cursor, seconds for time (one sample per ``p[DT]``).
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from core.model import synergy_step
+
+#: |x| beyond this many game units (or a non-finite value) ends a rollout as diverged
+DIVERGED = 1e4
+
+
+@njit(cache=True, nogil=True)
+def fixed_trial(p, W, D, x, w_hat, target, seed, n_samples, xs_out):
+    """One trial of exactly ``n_samples`` samples, in place on ``x`` (2) and ``w_hat`` (2 x 4).
+
+    ``xs_out[:n_samples]`` receives the cursor at each sample (the first is the start).
+    Returns False when the state diverged (the rest of ``xs_out`` is then undefined).
+    """
+    np.random.seed(seed)
+    d = np.zeros(4)
+    s = np.zeros(4)
+    sq_d = np.sqrt(D)
+    nu_u = np.empty(4)
+    nu_q = np.empty(4)
+    for k in range(n_samples):
+        xs_out[k, 0] = x[0]
+        xs_out[k, 1] = x[1]
+        if not (abs(x[0]) < DIVERGED and abs(x[1]) < DIVERGED):
+            return False
+        if k == n_samples - 1:
+            break
+        for i in range(4):
+            nu_u[i] = sq_d[i] * np.random.standard_normal()
+        for i in range(4):
+            nu_q[i] = sq_d[i] * np.random.standard_normal()
+        synergy_step(p, W, D, x, w_hat, d, s, target, nu_u, nu_q)
+    for r in range(2):
+        for i in range(4):
+            if not abs(w_hat[r, i]) < DIVERGED:
+                return False
+    return True
+
+
+@njit(cache=True, nogil=True)
+def session_metrics(p, W, D, w_hat0, x0, starts, targets, n_samples, offsets, data_xs, re_sample,
+                    seeds, re_out, sot_out, te_out, w_hat_out):
+    """Simulate a whole session of fixed-length trials and measure every trial.
+
+    Per trial j (J trials): start cursor ``x0[j]``, previous target ``starts[j]``, target
+    ``targets[j]``, ``n_samples[j]`` samples, noise seed ``seeds[j]``; the participant's cursor
+    resampled on the model's time grid is ``data_xs[offsets[j]:offsets[j] + n_samples[j]]``.
+    Writes RE (game units, at sample ``min(re_sample, n - 1)``), SoT (dimensionless) and TE
+    (Frobenius norm of model minus data path, game units) of each trial, and W_hat after it
+    into ``w_hat_out`` (J x 2 x 4). Returns the number of trials simulated: J, or the trial at
+    which the state diverged (its metrics and the later ones are left untouched).
+    """
+    J = targets.shape[0]
+    w_hat = w_hat0.copy()
+    longest = 1
+    for j in range(J):
+        longest = max(longest, n_samples[j])
+    xs = np.empty((longest, 2))
+    x = np.empty(2)
+    for j in range(J):
+        n = n_samples[j]
+        x[0] = x0[j, 0]
+        x[1] = x0[j, 1]
+        if not fixed_trial(p, W, D, x, w_hat, targets[j], seeds[j], n, xs):
+            return j
+        k = min(re_sample, n - 1)
+        re_out[j] = np.hypot(xs[k, 0] - targets[j, 0], xs[k, 1] - targets[j, 1])
+        l0 = targets[j, 0] - starts[j, 0]
+        l1 = targets[j, 1] - starts[j, 1]
+        length = np.hypot(l0, l1)
+        worst = 0.0
+        te = 0.0
+        off = offsets[j]
+        for k in range(n):
+            r0 = xs[k, 0] - starts[j, 0]
+            r1 = xs[k, 1] - starts[j, 1]
+            worst = max(worst, abs(r0 * l1 - r1 * l0))
+            e0 = xs[k, 0] - data_xs[off + k, 0]
+            e1 = xs[k, 1] - data_xs[off + k, 1]
+            te += e0 * e0 + e1 * e1
+        sot_out[j] = worst / (length * length)
+        te_out[j] = np.sqrt(te)
+        for r in range(2):
+            for i in range(4):
+                w_hat_out[j, r, i] = w_hat[r, i]
+    return J

@@ -1,0 +1,104 @@
+"""The fit's kernel and objectives against core.rollout / core.game computed independently."""
+import numpy as np
+import pytest
+
+from core.fit_kernels import fixed_trial, session_metrics
+from core.game import TARGETS, reach_error, straightness, trajectory_error
+from core.model import W_HAT_0_KAMBOJ
+from core.rollout import synergy_trial
+from sessions.fit.objective import PENALTY, kernel_params, objectives, prepare, simulate, trial_seeds
+from tests.analysis.conftest import TRUE
+
+
+def _mapping(synthetic_participant):
+    p = synthetic_participant
+    return p.W, np.einsum("ij,ij->i", p.phi, p.phi)
+
+
+def test_a_fixed_trial_is_synergy_trial_sample_for_sample_until_capture(synthetic_participant):
+    W, D = _mapping(synthetic_participant)
+    p = kernel_params(TRUE)
+    target = TARGETS[0]
+    xa, wa = np.array([2.5, 2.5]), W_HAT_0_KAMBOJ.copy() + 0.3 * W
+    xb, wb = xa.copy(), wa.copy()
+    out_a, out_b = np.empty((3000, 2)), np.empty((3000, 2))
+    n, got = synergy_trial(p, W, D, xa, wa, target, 77, 3000, out_a)
+    assert got and 20 < n < 3000
+    assert fixed_trial(p, W, D, xb, wb, target, 77, n + 200, out_b)
+    np.testing.assert_array_equal(out_a[:n], out_b[:n])  # same steps and noise draws
+    assert not np.array_equal(out_b[n:n + 200], np.repeat(out_b[n - 1:n], 200, axis=0))  # it goes on
+
+
+def test_session_metrics_match_the_game_rules_on_the_kernels_paths(synthetic_participant):
+    data = prepare(synthetic_participant)
+    p = kernel_params(TRUE)
+    seeds = trial_seeds(3, data.trials)
+    J = data.trials
+    re, sot, te = np.zeros(J), np.zeros(J), np.zeros(J)
+    w_out = np.zeros((J, 2, 4))
+    assert session_metrics(p, data.W, data.D, W_HAT_0_KAMBOJ.copy(), data.x0, data.starts, data.targets,
+                           data.n_samples, data.offsets, data.data_xs, data.re_sample, seeds,
+                           re, sot, te, w_out) == J
+    # replay trial by trial with fixed_trial and measure with core.game
+    w_hat = W_HAT_0_KAMBOJ.copy()
+    for j in range(J):
+        n = data.n_samples[j]
+        x = data.x0[j].copy()
+        xs = np.empty((n, 2))
+        fixed_trial(p, data.W, data.D, x, w_hat, data.targets[j], seeds[j], n, xs)
+        t = np.arange(n) * data.dt
+        assert re[j] == pytest.approx(reach_error(t, xs, data.targets[j]), rel=1e-12)
+        assert sot[j] == pytest.approx(straightness(xs, data.starts[j], data.targets[j]), rel=1e-12)
+        off = data.offsets[j]
+        assert te[j] == pytest.approx(trajectory_error(xs, data.data_xs[off:off + n]), rel=1e-12)
+        np.testing.assert_allclose(w_out[j], w_hat)
+
+
+def test_prepare_resamples_the_data_at_dt(synthetic_participant):
+    data = prepare(synthetic_participant)
+    tr = synthetic_participant.trials[2]
+    n = data.n_samples[2]
+    assert n == int(round((tr.t[-1] - tr.t[0]) / 0.01)) + 1
+    grid = tr.t[0] + np.arange(n) * 0.01
+    off = data.offsets[2]
+    np.testing.assert_allclose(data.data_xs[off:off + n, 1], np.interp(grid, tr.t, tr.x[:, 1]))
+    np.testing.assert_array_equal(data.x0[2], tr.x[0])
+    np.testing.assert_array_equal(data.targets[2], TARGETS[tr.target])
+    assert data.re_sample == 200  # 2 s at 100 Hz
+    assert data.re[2] == tr.re and data.sot[2] == tr.sot
+
+
+def test_objectives_are_the_norms_of_the_per_trial_differences(synthetic_participant):
+    data = prepare(synthetic_participant)
+    out = simulate(TRUE, data, seed=9)
+    F = objectives(TRUE, data, seed=9)
+    np.testing.assert_allclose(F, [np.linalg.norm(out["re"] - data.re), np.linalg.norm(out["sot"] - data.sot),
+                                   np.linalg.norm(out["te"])])
+    np.testing.assert_array_equal(F, objectives(TRUE, data, seed=9))  # a seed repeats exactly
+    assert not np.array_equal(F, objectives(TRUE, data, seed=10))
+    # the participant's own parameters fit its cursor paths better than a sluggish, noisy learner
+    others = np.mean([objectives([0.0, 0.3, 8.0, 0.2, 2.5, 0.9], data, s) for s in range(4)], axis=0)
+    mine = np.mean([objectives(TRUE, data, s) for s in range(4)], axis=0)
+    assert mine[0] < others[0] and mine[2] < others[2]
+
+
+def test_a_diverging_parameter_set_gets_the_penalty(synthetic_participant):
+    data = prepare(synthetic_participant)
+    wild = [0.1, 100.0, 5.0, 1.0, 0.8, 0.1]  # eta mu dt = 5 > 2: explicit Euler is unstable
+    out = simulate(wild, data, seed=1)
+    if out["completed"] == data.trials:  # pragma: no cover - guard that the case still diverges
+        pytest.fail("the wild parameter set no longer diverges; pick a wilder one")
+    np.testing.assert_array_equal(objectives(wild, data, seed=1), np.full(3, PENALTY))
+
+
+def test_the_published_s01_model_reproduces_the_documented_learning(real_session):
+    """README of the data: s01 ends at FME about 0.56 after 480 trials on this file's C and Phi."""
+    from core.model import fme
+    from sessions.analysis.data import load_mat
+    from tests.conftest import DATA
+
+    p = load_mat(DATA)
+    data = prepare(p)
+    out = simulate([0.06638312, 3.17414901, 2.45812435, 1.30978218, 0.87637697, 0.13695541], data, seed=1)
+    assert out["completed"] == 480
+    assert fme(p.C, out["w_hat"][-1], p.phi) == pytest.approx(0.56, abs=0.03)
