@@ -78,6 +78,11 @@ class GloveMonitor:
         if self._thread.is_alive():
             self._thread.join(timeout)
 
+    @property
+    def running(self) -> bool:
+        """False once the thread has ended (stopped, or the glove could not be started)."""
+        return self._thread.is_alive()
+
     def show(self, posture: str) -> None:
         """The participant is asked to form ``posture`` (only a simulation acts on it)."""
         self._commands.put(("show", posture))

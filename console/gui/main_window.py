@@ -156,10 +156,16 @@ class MainWindow(QMainWindow):
 
     # -- closing ------------------------------------------------------------------------------
     def closeEvent(self, event) -> None:  # noqa: N802 - Qt API
+        question = None
         if self.panel.running:
-            answer = QMessageBox.question(
-                self, "Quit", "A session is running. Abort it and quit? Everything recorded so "
-                "far stays in the file.", QMessageBox.Yes | QMessageBox.No, QMessageBox.No)
+            question = ("A session is running. Abort it and quit? Everything recorded so far "
+                        "stays in the file.")
+        elif self.panel.waiting_to_start:
+            question = ("The session has not started. Quit and discard it (its calibration "
+                        "and its still empty file)?")
+        if question is not None:
+            answer = QMessageBox.question(self, "Quit", question, QMessageBox.Yes | QMessageBox.No,
+                                          QMessageBox.No)
             if answer != QMessageBox.Yes:
                 event.ignore()
                 return

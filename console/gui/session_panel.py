@@ -116,7 +116,7 @@ class SessionPanel(QWidget):
         self.resume_button.clicked.connect(self.resume)
         self.abort_button.clicked.connect(self.confirm_abort)
         self.review_button.clicked.connect(lambda: self.review_requested.emit(self.prepared.out))
-        self.new_button.clicked.connect(self.new_session_requested.emit)
+        self.new_button.clicked.connect(self.request_new_session)
         controls = QHBoxLayout()
         for b in (self.start_button, self.pause_button, self.resume_button, self.abort_button):
             controls.addWidget(b)
@@ -246,6 +246,18 @@ class SessionPanel(QWidget):
     def abort(self) -> None:
         self.note("abort requested")
         self.prepared.runner.abort()
+
+    def request_new_session(self) -> None:
+        """Back to the setup; a calibrated session not started yet is discarded (confirmed)."""
+        if self.waiting_to_start:
+            answer = QMessageBox.question(
+                self, "New session", "This session has not started. Discard it (its calibration "
+                "and its still empty file)?", QMessageBox.Yes | QMessageBox.No, QMessageBox.No)
+            if answer != QMessageBox.Yes:
+                return
+            self.prepared.discard()
+            self.prepared = None
+        self.new_session_requested.emit()
 
     @property
     def running(self) -> bool:

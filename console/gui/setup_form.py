@@ -341,6 +341,7 @@ class SetupForm(QWidget):
         self.warmup_label.setText(text or "")
         self.warmup_bar.setVisible(busy)
         self.start.setEnabled(not busy)
+        self.resume_button.setEnabled(not busy)
 
     def _glove_changed(self):
         kind = self.glove.currentData()
@@ -394,8 +395,14 @@ class SetupForm(QWidget):
         folder = Path(self.output.text().strip() or ".").expanduser().parent
         if not folder.is_dir():
             return
-        threading.Thread(target=lambda: self._interrupted.emit(find_interrupted(folder)),
-                         name="scan-interrupted", daemon=True).start()
+        threading.Thread(target=self._scan, args=(folder,), name="scan-interrupted", daemon=True).start()
+
+    def _scan(self, folder: Path) -> None:
+        found = find_interrupted(folder)
+        try:
+            self._interrupted.emit(found)
+        except RuntimeError:  # the form was closed while the folder was read
+            pass
 
     def _show_interrupted(self, found) -> None:
         self.interrupted_choice.clear()

@@ -200,8 +200,9 @@ class PosturePage(QWizardPage):
         self.completeChanged.emit()
         self.wizard().monitor.record(self.name)
 
-    def show_live(self, state) -> None:
-        """Show the monitor's state (called by the wizard's display timer)."""
+    def show_live(self, state, glove_running: bool = True) -> None:
+        """Show the monitor's state (called by the wizard's display timer); without a running
+        glove reader nothing can be recorded and the page says why."""
         self.hand.set_live(state.q)
         self.bars.set_live(state.q)
         if state.hold_rms is not None:
@@ -220,6 +221,12 @@ class PosturePage(QWizardPage):
         if state.error:
             self.status.setStyleSheet("color: #b00000")
             self.status.setText(state.error)
+        if not glove_running:
+            self.recording = False
+            self.record.setEnabled(False)
+            self.status.setStyleSheet("color: #b00000")
+            self.status.setText(f"{state.error or 'the glove is not being read'}. Check the glove, "
+                                "then Cancel and start the session again.")
 
     def set_samples(self, samples: np.ndarray) -> None:
         self.samples = samples
@@ -381,7 +388,7 @@ class CalibrationWizard(QWizard):
             self.page_of(name).set_samples(samples)
         page = self.currentPage()
         if isinstance(page, PosturePage):
-            page.show_live(state)
+            page.show_live(state, self.monitor.running)
 
     def next_pending_id(self, after: int) -> int:
         """The next posture page after ``after`` still to record, else the mapping page."""

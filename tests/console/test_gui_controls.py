@@ -116,3 +116,19 @@ def test_an_aborted_session_in_the_output_folder_is_resumed_into_a_new_file(qtbo
     assert data.rows("trials") == 6 and data.attrs["status"] == "completed"
     np.testing.assert_allclose(panel.plots.re_points.getData()[1], data.tables["trials"]["re"])
     assert read_session(old).attrs["status"] == "aborted"
+
+
+def test_going_back_to_the_setup_before_starting_discards_the_calibrated_session(qtbot, window, short_config, tmp_path):
+    out = tmp_path / "P061.h5"
+    set_up(qtbot, window, short_config, out, pseudonym="P061")
+    qtbot.mouseClick(window.setup.start, Qt.LeftButton)
+    calibrate_all(qtbot, window.wizard)
+    qtbot.mouseClick(window.wizard.button(QWizard.FinishButton), Qt.LeftButton)
+    panel = window.panel
+    answer_next_question(QMessageBox.No)
+    qtbot.mouseClick(panel.new_button, Qt.LeftButton)
+    assert window.stack.currentWidget() is panel and out.exists()
+    answer_next_question(QMessageBox.Yes)
+    qtbot.mouseClick(panel.new_button, Qt.LeftButton)
+    assert window.stack.currentWidget() is window.setup
+    assert not out.exists() and not window.prepared

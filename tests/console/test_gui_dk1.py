@@ -84,3 +84,16 @@ def test_a_session_with_a_dk1_from_calibration_to_file(qtbot, window, tmp_path):
     assert sorted(set(labels)) == POSTURES and len(labels) >= 6 * 20
     assert len(panel.plots.re_points.getData()[0]) == 2
     assert panel.plots.series.true_fme == []  # no truth with a real glove
+
+
+def test_a_glove_that_cannot_be_opened_is_reported_on_the_wizard_page(qtbot, window, tmp_path):
+    config = dk1_config(tmp_path / "dk1.toml", tmp_path / "no-such-port")
+    set_up(qtbot, window, config, tmp_path / "P071.h5", pseudonym="P071")
+    qtbot.mouseClick(window.setup.start, Qt.LeftButton)
+    page = window.wizard.currentPage()
+    qtbot.waitUntil(lambda: "the glove could not be started" in page.status.text(), timeout=15000)
+    assert "no-such-port" in page.status.text()
+    assert "Cancel and start the session again" in page.status.text()
+    assert not page.record.isEnabled()
+    qtbot.mouseClick(window.wizard.button(QWizard.CancelButton), Qt.LeftButton)
+    assert not (tmp_path / "P071.h5").exists()
