@@ -55,7 +55,6 @@ class SkillSeries:
     fme_hi: list = field(default_factory=list)
     w_mean: list = field(default_factory=list)
     w_std: list = field(default_factory=list)
-    ess: list = field(default_factory=list)
     decision: tuple | None = None  # (k, chosen, candidates, probabilities, q_values, planning_ms)
 
     def add_trial(self, news) -> None:
@@ -76,7 +75,6 @@ class SkillSeries:
         self.fme_hi.append(row["fme_hi"])
         self.w_mean.append(np.asarray(row["w_hat_mean"]))
         self.w_std.append(np.asarray(row.get("w_hat_std", np.full((2, 4), np.nan))))
-        self.ess.append(row.get("ess", np.nan))
 
     def set_decision(self, k, decision, planning_ms) -> None:
         self.decision = (k, decision.chosen, tuple(decision.candidates), tuple(decision.probabilities),
