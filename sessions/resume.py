@@ -44,7 +44,7 @@ def completed_history(d: SessionData) -> list[TrialSummary]:
     for i in range(d.rows("trials")):
         if t["interrupted"][i]:
             continue
-        out.append(TrialSummary(index=len(out), block=int(t["block"][i]),
+        out.append(TrialSummary(index=int(t["trial"][i]), block=int(t["block"][i]),
                                 start=target_index(t["start"][i]), target=target_index(t["target"][i]),
                                 duration=float(t["duration"][i]), captured=bool(t["captured"][i]),
                                 re=float(t["re"][i]), sot=float(t["sot"][i])))

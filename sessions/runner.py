@@ -116,6 +116,8 @@ class SessionRunner:
         self._pause = threading.Event()
         self._resume = threading.Event()
         self._abort = threading.Event()
+        self._skip = threading.Event()
+        self._k = 0  # index of the training trial running or next
         self._phase = "idle"
         self._status = "ready"
         self._message = ""
@@ -147,12 +149,17 @@ class SessionRunner:
         self._abort.set()
         self._resume.set()
 
+    def skip_block(self) -> None:
+        """End the current block at the end of the running trial; training goes on with the
+        next block (after the last block the session ends). Skipped trials are not run."""
+        self._skip.set()
+
     def snapshot(self) -> Snapshot:
         now = self._t
         t0 = self._trial_t0
         return Snapshot(
             phase=self._phase, status=self._status, paused=self._pause.is_set(),
-            block=len(self.history) // self.per_block + 1 if self.per_block else 1,
+            block=self._k // self.per_block + 1,
             trial=len(self.history), trials_total=self.blocks * self.per_block,
             target=self._target, start=self._start, cursor=self._cursor, posture=self._posture,
             elapsed_in_trial=(now - t0) if t0 is not None else 0.0, message=self._message)
@@ -336,7 +343,7 @@ class SessionRunner:
         self.history = list(history)
         self._estimator_state = estimator_state
         current = history[-1].target if history else START_TARGET
-        self._resume_at = (len(history), current)
+        self._resume_at = (history[-1].index + 1 if history else 0, current)
 
     def _calibrate(self):
         names = list(self.config["calibration.postures"])
@@ -526,8 +533,16 @@ class SessionRunner:
                 continue
             current = target_idx
             self._collect_estimates(block=False)
-            self._flush()
             k += 1
+            if self._skip.is_set():
+                self._skip.clear()
+                next_block = (block + 1) * self.per_block
+                if k < next_block:
+                    self._event("skip", f"block {block + 1} ended early by the experimenter after "
+                                f"{k - block * self.per_block} of {self.per_block} trials")
+                    k = next_block
+            self._k = k
+            self._flush()
         self._set_phase("idle", Task("idle"))
 
     def _block_break(self, block):
@@ -596,7 +611,7 @@ class SessionRunner:
         sc = score(re, sot, duration)
         self._record_stream(ts, qs, xs, np.full(len(ts), k, dtype=np.int32))
         if self.writer is not None:
-            self.writer.append("trials", block=[block], target=target[None], start=start[None],
+            self.writer.append("trials", trial=[k], block=[block], target=target[None], start=start[None],
                                t_start=[ts[0]], duration=[duration], captured=[int(got)], re=[re],
                                sot=[sot], score=[sc], interrupted=[int(interrupted)])
             truth = getattr(self.source, "truth", None)

@@ -37,7 +37,7 @@ def appendable(n_joints: int) -> dict[str, tuple]:
         "stream/t": ("f8", ()), "stream/q": ("f8", (n_joints,)), "stream/x": ("f8", (2,)),
         "stream/trial": ("i4", ()),
         "calibration/q": ("f8", (n_joints,)), "calibration/labels": (STR, ()),
-        "trials/block": ("i4", ()), "trials/target": ("f8", (2,)), "trials/start": ("f8", (2,)),
+        "trials/trial": ("i4", ()), "trials/block": ("i4", ()), "trials/target": ("f8", (2,)), "trials/start": ("f8", (2,)),
         "trials/t_start": ("f8", ()), "trials/duration": ("f8", ()), "trials/captured": ("u1", ()),
         "trials/re": ("f8", ()), "trials/sot": ("f8", ()), "trials/score": ("i4", ()),
         "trials/interrupted": ("u1", ()),

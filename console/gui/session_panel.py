@@ -109,16 +109,20 @@ class SessionPanel(QWidget):
         self.pause_button = QPushButton("Pause")
         self.resume_button = QPushButton("Resume")
         self.abort_button = QPushButton("Abort...")
+        self.skip_button = QPushButton("Skip to next block")
+        self.skip_button.setToolTip("end this block after the running trial; its remaining trials are not run")
         self.review_button = QPushButton("Review this session")
         self.new_button = QPushButton("New session")
         self.start_button.clicked.connect(self.start)
         self.pause_button.clicked.connect(self.pause)
         self.resume_button.clicked.connect(self.resume)
         self.abort_button.clicked.connect(self.confirm_abort)
+        self.skip_button.clicked.connect(self.skip_block)
         self.review_button.clicked.connect(lambda: self.review_requested.emit(self.prepared.out))
         self.new_button.clicked.connect(self.request_new_session)
         controls = QHBoxLayout()
-        for b in (self.start_button, self.pause_button, self.resume_button, self.abort_button):
+        for b in (self.start_button, self.pause_button, self.resume_button, self.skip_button,
+                  self.abort_button):
             controls.addWidget(b)
         after = QHBoxLayout()
         after.addWidget(self.review_button)
@@ -234,6 +238,11 @@ class SessionPanel(QWidget):
     def resume(self) -> None:
         self.prepared.runner.resume()
         self.poll()
+
+    def skip_block(self) -> None:
+        self.prepared.runner.skip_block()
+        self.note("skip requested: this block ends after the running trial")
+        self.skip_button.setEnabled(False)
 
     def confirm_abort(self) -> None:
         answer = QMessageBox.question(
@@ -389,5 +398,6 @@ class SessionPanel(QWidget):
         self.resume_button.setEnabled(running and paused)
         self.resume_button.setText(f"Continue with block {block}" if phase == "break" else "Resume")
         self.abort_button.setEnabled(running)
+        self.skip_button.setEnabled(running and not paused and phase == "training")
         self.review_button.setEnabled(phase == "done")
         self.new_button.setEnabled(not running)

@@ -59,7 +59,7 @@ def write_participant(path, p: Participant, curriculum="random", name=None):
     for tr in p.trials:
         t = t0 + tr.t
         w.append("stream", t=t, q=tr.q, x=tr.x, trial=np.full(len(t), tr.index))
-        w.append("trials", block=[tr.block], target=T[tr.target][None], start=T[tr.start][None],
+        w.append("trials", trial=[tr.index], block=[tr.block], target=T[tr.target][None], start=T[tr.start][None],
                  t_start=[t[0]], duration=[t[-1] - t[0]], captured=[1], re=[tr.re], sot=[tr.sot],
                  score=[80], interrupted=[0])
         t0 = t[-1] + 0.01

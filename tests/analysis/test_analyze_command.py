@@ -37,7 +37,7 @@ def write_session(path, curriculum, trials, participant="T", scale=1.0):
         t = t0 + np.arange(n) * 0.01
         x = q @ C5.T + 2.5
         w.append("stream", t=t, q=q, x=x, trial=np.full(n, k))
-        w.append("trials", block=[block], target=TARGETS[target][None], start=TARGETS[start][None],
+        w.append("trials", trial=[k], block=[block], target=TARGETS[target][None], start=TARGETS[start][None],
                  t_start=[t[0]], duration=[t[-1] - t[0]], captured=[1], re=[0.1], sot=[sot], score=[80],
                  interrupted=[int(interrupted)])
         t0 = t[-1] + 0.5

@@ -132,3 +132,53 @@ def test_going_back_to_the_setup_before_starting_discards_the_calibrated_session
     qtbot.mouseClick(panel.new_button, Qt.LeftButton)
     assert window.stack.currentWidget() is window.setup
     assert not out.exists() and not window.prepared
+
+
+TWO_BLOCKS = """\
+[protocol]
+blocks = 2
+trials_per_block = 400
+familiarization_s = 0.5
+
+[calibration]
+hold_s = 0.6
+
+[glove]
+realtime = false
+
+[estimator]
+enabled = false
+"""
+
+
+def test_skip_to_next_block_ends_the_block_and_training_goes_on(qtbot, window, tmp_path):
+    config = tmp_path / "two.toml"
+    config.write_text(TWO_BLOCKS)
+    out = tmp_path / "P051-skip.h5"
+    set_up(qtbot, window, config, out, pseudonym="P051")
+    window.setup.curriculum.setCurrentText("random")
+    qtbot.mouseClick(window.setup.start, Qt.LeftButton)
+    calibrate_all(qtbot, window.wizard)
+    qtbot.mouseClick(window.wizard.button(QWizard.FinishButton), Qt.LeftButton)
+    panel = window.panel
+    qtbot.mouseClick(panel.start_button, Qt.LeftButton)
+    qtbot.waitUntil(lambda: panel.skip_button.isEnabled() and len(panel.prepared.runner.history) >= 2,
+                    timeout=30000)
+    qtbot.mouseClick(panel.skip_button, Qt.LeftButton)
+    qtbot.waitUntil(lambda: panel.prepared.runner.snapshot().block == 2, timeout=30000)
+    in_first = sum(1 for h in panel.prepared.runner.history if h.block == 0)
+    assert 2 <= in_first < 400
+    qtbot.waitUntil(lambda: panel.resume_button.isEnabled(), timeout=30000)  # the block break
+    assert panel.resume_button.text() == "Continue with block 2"
+    qtbot.mouseClick(panel.resume_button, Qt.LeftButton)
+    qtbot.waitUntil(lambda: sum(1 for h in panel.prepared.runner.history if h.block == 1) >= 3,
+                    timeout=30000)
+    answer_next_question(QMessageBox.Yes)
+    qtbot.mouseClick(panel.abort_button, Qt.LeftButton)
+    qtbot.waitUntil(lambda: panel.final_status is not None, timeout=30000)
+    data = read_session(out)
+    trials = data.tables["trials"]
+    assert int((trials["block"] == 0).sum()) == in_first
+    first_of_block_two = int(np.flatnonzero(trials["block"] == 1)[0])
+    assert trials["trial"][first_of_block_two] == 400  # numbering keeps the protocol's places
+    assert "skip" in set(data.tables["events"]["kind"])

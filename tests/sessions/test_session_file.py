@@ -38,7 +38,7 @@ def test_rows_are_appended_and_read_back(tmp_path):
 def test_an_unfinished_file_is_readable_while_and_after_writing(tmp_path):
     path = tmp_path / "s.h5"
     w = _writer(path)
-    w.append("trials", block=[0], target=[[0.5, 4.5]], start=[[2.5, 2.5]], t_start=[0.0],
+    w.append("trials", trial=[0], block=[0], target=[[0.5, 4.5]], start=[[2.5, 2.5]], t_start=[0.0],
              duration=[1.0], captured=[1], re=[0.1], sot=[0.2], score=[90], interrupted=[0])
     w.flush()
     d = read_session(path)  # a second reader while the writer is open (SWMR)
