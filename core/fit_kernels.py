@@ -54,12 +54,14 @@ def fixed_trial(p, W, D, x, w_hat, target, seed, n_samples, xs_out):
 
 @njit(cache=True, nogil=True)
 def session_metrics(p, W, D, w_hat0, x0, starts, targets, n_samples, offsets, data_xs, re_sample,
-                    seeds, re_out, sot_out, te_out, w_hat_out):
+                    seeds, re_out, sot_out, te_out, w_hat_out, carry_x=False):
     """Simulate a whole session of fixed-length trials and measure every trial.
 
     Per trial j (J trials): start cursor ``x0[j]``, previous target ``starts[j]``, target
     ``targets[j]``, ``n_samples[j]`` samples, noise seed ``seeds[j]``; the participant's cursor
     resampled on the model's time grid is ``data_xs[offsets[j]:offsets[j] + n_samples[j]]``.
+    With ``carry_x`` only the first trial starts at ``x0[0]`` and every later one where the
+    model's previous trial ended (the authors' session code); otherwise each starts at ``x0[j]``.
     Writes RE (game units, at sample ``min(re_sample, n - 1)``), SoT (dimensionless) and TE
     (Frobenius norm of model minus data path, game units) of each trial, and W_hat after it
     into ``w_hat_out`` (J x 2 x 4). Returns the number of trials simulated: J, or the trial at
@@ -74,8 +76,12 @@ def session_metrics(p, W, D, w_hat0, x0, starts, targets, n_samples, offsets, da
     x = np.empty(2)
     for j in range(J):
         n = n_samples[j]
-        x[0] = x0[j, 0]
-        x[1] = x0[j, 1]
+        if j == 0 or not carry_x:
+            x[0] = x0[j, 0]
+            x[1] = x0[j, 1]
+        else:
+            x[0] = xs[n_samples[j - 1] - 1, 0]
+            x[1] = xs[n_samples[j - 1] - 1, 1]
         if not fixed_trial(p, W, D, x, w_hat, targets[j], seeds[j], n, xs):
             return j
         k = min(re_sample, n - 1)

@@ -59,6 +59,9 @@ def add_parser(sub):
     p.add_argument("--bounds", action="append", metavar="NAME=LOW:HIGH",
                    help="search range of a parameter (repeatable), e.g. --bounds k_P=0.1:5")
     p.add_argument("--a", type=float, default=10.0, help="perceptual recency a, 1/s (fixed, default 10)")
+    p.add_argument("--carry-cursor", action="store_true",
+                   help="model trials start where the model's previous trial ended (the authors' session "
+                        "code) instead of where the participant's did")
     p.add_argument("--seed", type=int, default=1, help="seed of the whole fit (default 1)")
     p.add_argument("--verify", type=int, default=10,
                    help="seeds on which the chosen parameters are re-evaluated (default 10)")
@@ -94,7 +97,7 @@ def run(args) -> int:
         raise ConfigError("--a must be > 0")
     from sessions.fit.nsga import FitSettings
 
-    settings = FitSettings(bounds=_bounds(args.bounds), a=args.a, seed=args.seed).scaled(
+    settings = FitSettings(bounds=_bounds(args.bounds), a=args.a, seed=args.seed, carry_x=args.carry_cursor).scaled(
         generations=_pair("generations", args.generations), population=_pair("population", args.population),
         runs=args.runs, resample_every=args.resample_every, resamples=args.resamples)
     compare = None

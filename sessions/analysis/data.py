@@ -118,8 +118,15 @@ def load_mat(path: str | Path) -> Participant:
     return Participant(path.stem, MAT_GROUP, path, C, phi, C @ np.linalg.pinv(phi), trials)
 
 
-def load_session(path: str | Path) -> Participant:
-    """A Curriculum Console session file (layout in docs/session-file.md)."""
+FME_SOURCES = ("auto", "estimated", "true")
+
+
+def load_session(path: str | Path, fme: str = "auto") -> Participant:
+    """A Curriculum Console session file (layout in docs/session-file.md).
+
+    ``fme``: which FME per trial to keep: "auto" (the particle filter's estimate when every
+    trial has one, else the simulated participant's truth), "estimated" or "true" only.
+    """
     from sessions.session_file import read_session
 
     path = Path(path)
@@ -152,37 +159,41 @@ def load_session(path: str | Path) -> Participant:
                             float(tr["sot"][row]), float(tr["re"][row])))
     if not trials:
         raise AnalysisError(f"{path} holds no completed trials; leave it out of the analysis")
-    fme, kind = None, ""
+    fme_values, kind = None, ""
     est = data.tables.get("estimates", {})
-    if est and len(est["fme_mean"]) >= len(trials):
+    truth = data.tables.get("truth", {})
+    if fme in ("auto", "estimated") and est and len(est["fme_mean"]) >= len(trials):
         order_e = np.argsort(np.asarray(est["trial"]), kind="stable")
-        fme, kind = np.asarray(est["fme_mean"], dtype=float)[order_e][:len(trials)], "estimated"
-    elif data.tables.get("truth") and len(data.tables["truth"]["fme"]) >= len(trials):
-        fme, kind = np.asarray(data.tables["truth"]["fme"], dtype=float)[:len(trials)], "true"
+        fme_values, kind = np.asarray(est["fme_mean"], dtype=float)[order_e][:len(trials)], "estimated"
+    elif fme in ("auto", "true") and truth and len(truth["fme"]) >= len(trials):
+        fme_values, kind = np.asarray(truth["fme"], dtype=float)[:len(trials)], "true"
     name = str(data.attrs.get("participant", "") or path.stem)
     group = str(data.attrs.get("curriculum", "") or "unknown")
-    return Participant(name, group, path, C, phi, W, trials, fme, kind)
+    return Participant(name, group, path, C, phi, W, trials, fme_values, kind)
 
 
-def load(path: str | Path) -> Participant:
-    """A session file (.h5/.hdf5) or the public .mat data, by its suffix."""
+def load(path: str | Path, fme: str = "auto") -> Participant:
+    """A session file (.h5/.hdf5) or the public .mat data, by its suffix (``fme``: see
+    :func:`load_session`)."""
     path = Path(path)
     if not path.exists():
         raise AnalysisError(f"{path} does not exist; give session files (.h5) or the public .mat data")
     if path.suffix.lower() == ".mat":
         return load_mat(path)
     try:
-        return load_session(path)
+        return load_session(path, fme)
     except SessionFileError:
         raise
     except (KeyError, ValueError, IndexError) as exc:
         raise AnalysisError(f"{path}: the session file lacks what the analysis needs ({exc})") from None
 
 
-def load_many(paths) -> list[Participant]:
+def load_many(paths, fme: str = "auto") -> list[Participant]:
     """Load every input; participants sharing a pseudonym (simulated sessions all start as
     P001) are told apart by their file name, "P001/run3"."""
-    parts = [load(p) for p in paths]
+    if fme not in FME_SOURCES:
+        raise AnalysisError(f"the FME source must be one of {', '.join(FME_SOURCES)}, got {fme!r}")
+    parts = [load(p, fme) for p in paths]
     if not parts:
         raise AnalysisError("no input files given")
     names = [p.name for p in parts]

@@ -34,13 +34,15 @@ class AnalysisOptions:
     """``thresholds``: SoT thresholds; ``window``: trials of a pair averaged against them;
     ``grid``: points of normalised time in the UCM analysis (1001 = 0.1 % steps);
     ``min_trials``: fewest trials of a pair in a phase for the UCM; ``smooth``: trials in the
-    moving mean of each participant's SoT before the Figure 3b curves (1 = raw)."""
+    moving mean of each participant's SoT before the Figure 3b curves (1 = raw); ``fme``: FME
+    of Figure 3a, "auto" (filter estimate, else truth), "estimated" or "true"."""
 
     thresholds: tuple = stats.THRESHOLDS
     window: int = stats.WINDOW
     grid: int = ucm.GRID
     min_trials: int = ucm.MIN_TRIALS
     smooth: int = 10
+    fme: str = "auto"
 
 
 @dataclass
@@ -352,7 +354,7 @@ def run(paths, out_dir, options: AnalysisOptions | None = None) -> AnalysisResul
         raise AnalysisError("--grid must be >= 2, --window >= 1, --min-trials >= 2 and --smooth >= 1")
     if not options.thresholds or any(not 0 < t < math.inf for t in options.thresholds):
         raise AnalysisError("--thresholds must be positive numbers")
-    participants = load_many(paths)
+    participants = load_many(paths, options.fme)
     result = analyze(participants, options)
     write_report(result, out_dir, options)
     return result

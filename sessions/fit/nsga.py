@@ -71,6 +71,7 @@ class FitSettings:
     a: float = 10.0
     w_hat0: tuple = tuple(map(tuple, W_HAT_0_KAMBOJ))
     seed: int = 1
+    carry_x: bool = False  #: model trials start where the model's previous one ended (else at the data's start)
 
     def scaled(self, generations=None, population=None, runs=None, resample_every=None, resamples=None):
         """A copy with the phases' generations/populations (pairs) and the other counts replaced."""
@@ -91,7 +92,9 @@ class FitSettings:
                 f"{ex.population} (SBX {ex.sbx_prob:g}/eta {ex.sbx_eta:g}, PM {ex.pm_prob:g}/eta {ex.pm_eta:g}); "
                 f"exploitation {ep.generations} x {ep.population} (SBX {ep.sbx_prob:g}/eta {ep.sbx_eta:g}, "
                 f"PM {ep.pm_prob:g}/eta {ep.pm_eta:g}), front resampled {ep.resamples}x every "
-                f"{ep.resample_every} generations; a = {self.a:g}; seed {self.seed}")
+                f"{ep.resample_every} generations; a = {self.a:g}; "
+                f"{'cursor carried over between trials' if self.carry_x else 'trials start at the data cursor'}; "
+                f"seed {self.seed}")
 
 
 @dataclass
@@ -125,10 +128,10 @@ class FitResult:
     settings: FitSettings | None = None
 
 
-def _evaluate_chunk(data: FitData, X: np.ndarray, seeds: list, a: float, w_hat0) -> np.ndarray:
+def _evaluate_chunk(data: FitData, X: np.ndarray, seeds: list, a: float, w_hat0, carry_x: bool) -> np.ndarray:
     """Objectives of the rows of X with their seeds (one executor task)."""
     w = np.asarray(w_hat0, dtype=float)
-    return np.array([objectives(x, data, s, a, w) for x, s in zip(X, seeds)]).reshape(len(X), 3)
+    return np.array([objectives(x, data, s, a, w, carry_x) for x, s in zip(X, seeds)]).reshape(len(X), 3)
 
 
 class BatchEvaluator:
@@ -149,7 +152,8 @@ class BatchEvaluator:
         parts = np.array_split(np.arange(len(X)), min(self.chunks, len(X)))
         out = self.executor.map(_evaluate_chunk, [self.data] * len(parts), [X[p] for p in parts],
                                 [[seeds[i] for i in p] for p in parts], [self.settings.a] * len(parts),
-                                [self.settings.w_hat0] * len(parts), progress=False)
+                                [self.settings.w_hat0] * len(parts), [self.settings.carry_x] * len(parts),
+                                progress=False)
         return np.vstack(out)
 
 

@@ -13,7 +13,9 @@ same target from the same start, W_hat carried over. Then
 
 The data's RE and SoT are those recorded for the trial (computed with :mod:`core.game` on the
 recorded samples); its path is resampled at the model's ``dt`` by linear interpolation of the
-time stamps (repeated stamps dropped). A model run that diverges scores :data:`PENALTY` on all
+time stamps (repeated stamps dropped). Every model trial starts where the participant's did
+(``carry_x=False``, the default: trials compare one by one) or, with ``carry_x``, where the
+model's previous trial ended (the authors' session code). A model run that diverges scores :data:`PENALTY` on all
 three. Randomness comes only from ``seed``: the trials' noise seeds are drawn from it with
 numpy's SeedSequence, so an evaluation repeats exactly on any worker.
 """
@@ -102,7 +104,8 @@ def trial_seeds(seed: int, trials: int) -> np.ndarray:
     return np.random.SeedSequence(int(seed)).generate_state(trials).astype(np.int64)
 
 
-def simulate(values, data: FitData, seed: int, a: float = 10.0, w_hat0=W_HAT_0_KAMBOJ) -> dict:
+def simulate(values, data: FitData, seed: int, a: float = 10.0, w_hat0=W_HAT_0_KAMBOJ,
+             carry_x: bool = False) -> dict:
     """One simulated session: per-trial ``re``, ``sot``, ``te`` (NaN after a divergence),
     ``w_hat`` (J, 2, 4) after each trial, and ``completed`` (trials before any divergence)."""
     J = data.trials
@@ -111,20 +114,22 @@ def simulate(values, data: FitData, seed: int, a: float = 10.0, w_hat0=W_HAT_0_K
     done = session_metrics(kernel_params(values, a, data.dt), data.W, data.D,
                            np.ascontiguousarray(w_hat0, dtype=float), data.x0, data.starts, data.targets,
                            data.n_samples, data.offsets, data.data_xs, data.re_sample,
-                           trial_seeds(seed, J), re, sot, te, w_hat)
+                           trial_seeds(seed, J), re, sot, te, w_hat, carry_x)
     return {"re": re, "sot": sot, "te": te, "w_hat": w_hat, "completed": int(done)}
 
 
-def objectives(values, data: FitData, seed: int, a: float = 10.0, w_hat0=W_HAT_0_KAMBOJ) -> np.ndarray:
+def objectives(values, data: FitData, seed: int, a: float = 10.0, w_hat0=W_HAT_0_KAMBOJ,
+               carry_x: bool = False) -> np.ndarray:
     """``[f_RE, f_SoT, f_TE]`` of one evaluation (PENALTY each if the simulation diverged)."""
-    out = simulate(values, data, seed, a, w_hat0)
+    out = simulate(values, data, seed, a, w_hat0, carry_x)
     if out["completed"] < data.trials:
         return np.full(3, PENALTY)
     return np.array([np.linalg.norm(out["re"] - data.re), np.linalg.norm(out["sot"] - data.sot),
                      np.linalg.norm(out["te"])])
 
 
-def mean_objectives(values, data: FitData, seeds, a: float = 10.0, w_hat0=W_HAT_0_KAMBOJ) -> dict:
+def mean_objectives(values, data: FitData, seeds, a: float = 10.0, w_hat0=W_HAT_0_KAMBOJ,
+                    carry_x: bool = False) -> dict:
     """Mean and standard deviation of the objectives over evaluations with the given seeds."""
-    F = np.array([objectives(values, data, s, a, w_hat0) for s in seeds])
+    F = np.array([objectives(values, data, s, a, w_hat0, carry_x) for s in seeds])
     return {"mean": F.mean(axis=0), "std": F.std(axis=0, ddof=1) if len(F) > 1 else np.zeros(3), "all": F}

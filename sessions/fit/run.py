@@ -32,15 +32,16 @@ def verify_seeds(seed: int, n: int) -> list[int]:
     return [task_seed(seed, VERIFY_KEY, r) for r in range(n)]
 
 
-def _one_seed(data: FitData, values, seed: int, a: float, w_hat0) -> np.ndarray:
-    return mean_objectives(values, data, [seed], a, np.asarray(w_hat0, dtype=float))["mean"]
+def _one_seed(data: FitData, values, seed: int, a: float, w_hat0, carry_x: bool) -> np.ndarray:
+    return mean_objectives(values, data, [seed], a, np.asarray(w_hat0, dtype=float), carry_x)["mean"]
 
 
-def evaluate_on_seeds(executor, data: FitData, values, seeds, a: float, w_hat0) -> dict:
+def evaluate_on_seeds(executor, data: FitData, values, seeds, a: float, w_hat0, carry_x: bool = False) -> dict:
     """Objectives of ``values`` on every seed (one task each); mean, SD and all rows."""
     shared = executor.share(data)
-    F = np.array(executor.map(_one_seed, [shared] * len(seeds), [list(values)] * len(seeds), list(seeds),
-                              [a] * len(seeds), [w_hat0] * len(seeds), progress=False))
+    n = len(seeds)
+    F = np.array(executor.map(_one_seed, [shared] * n, [list(values)] * n, list(seeds), [a] * n,
+                              [w_hat0] * n, [carry_x] * n, progress=False))
     return {"mean": F.mean(axis=0), "std": F.std(axis=0, ddof=1) if len(F) > 1 else np.zeros(3), "all": F}
 
 
@@ -115,17 +116,19 @@ def fit_files(paths, out, settings: nsga.FitSettings, *, verify: int = 10, sched
             finally:
                 if bar is not None:
                     bar.close()
-            verified = evaluate_on_seeds(ex, data, result.params, seeds, settings.a, settings.w_hat0)
+            verified = evaluate_on_seeds(ex, data, result.params, seeds, settings.a, settings.w_hat0,
+                                         settings.carry_x)
             compared = None
             if compare is not None:
                 ref = [getattr(compare.params, k) for k in NAMES]
-                compared = evaluate_on_seeds(ex, data, ref, seeds, compare.params.a, compare.w_hat0.tolist())
+                compared = evaluate_on_seeds(ex, data, ref, seeds, compare.params.a, compare.w_hat0.tolist(),
+                                             settings.carry_x)
             report.fits.append(ParticipantFit(data, result, verified, compared))
         if len(datas) > 1:
             report.mean_params = nsga.mean_params([f.result.params for f in report.fits])
             for f in report.fits:
                 f.mean_model = evaluate_on_seeds(ex, f.data, report.mean_params, seeds, settings.a,
-                                                 settings.w_hat0)
+                                                 settings.w_hat0, settings.carry_x)
     _write(report, out, settings, name)
     return report
 

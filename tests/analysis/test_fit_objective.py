@@ -29,7 +29,8 @@ def test_a_fixed_trial_is_synergy_trial_sample_for_sample_until_capture(syntheti
     assert not np.array_equal(out_b[n:n + 200], np.repeat(out_b[n - 1:n], 200, axis=0))  # it goes on
 
 
-def test_session_metrics_match_the_game_rules_on_the_kernels_paths(synthetic_participant):
+@pytest.mark.parametrize("carry_x", [False, True])
+def test_session_metrics_match_the_game_rules_on_the_kernels_paths(synthetic_participant, carry_x):
     data = prepare(synthetic_participant)
     p = kernel_params(TRUE)
     seeds = trial_seeds(3, data.trials)
@@ -38,12 +39,13 @@ def test_session_metrics_match_the_game_rules_on_the_kernels_paths(synthetic_par
     w_out = np.zeros((J, 2, 4))
     assert session_metrics(p, data.W, data.D, W_HAT_0_KAMBOJ.copy(), data.x0, data.starts, data.targets,
                            data.n_samples, data.offsets, data.data_xs, data.re_sample, seeds,
-                           re, sot, te, w_out) == J
+                           re, sot, te, w_out, carry_x) == J
     # replay trial by trial with fixed_trial and measure with core.game
     w_hat = W_HAT_0_KAMBOJ.copy()
+    x = data.x0[0].copy()
     for j in range(J):
         n = data.n_samples[j]
-        x = data.x0[j].copy()
+        x = x if carry_x else data.x0[j].copy()  # fixed_trial leaves x at the trial's last sample
         xs = np.empty((n, 2))
         fixed_trial(p, data.W, data.D, x, w_hat, data.targets[j], seeds[j], n, xs)
         t = np.arange(n) * data.dt
