@@ -178,3 +178,22 @@ def test_calibration_redoes_the_named_posture_once(tmp_path):
     messages = [m for k, m in zip(d.tables["events"]["kind"], d.tables["events"]["message"]) if k == "warning"]
     assert any("E" in m and "NaN" in m for m in messages)
     assert np.isfinite(d.tables["calibration"]["q"]).all()
+
+
+def test_skip_block_moves_on_to_the_next_block_and_resume_follows_the_numbering(tmp_path):
+    from sessions.resume import completed_history
+
+    session = build_simulated(small_config(**{"protocol.trials_per_block": 5}), tmp_path / "s.h5")
+    runner = session.runner
+
+    def skip_after_two(kind, payload):
+        if kind == "trial" and payload[0].index == 1:
+            runner.skip_block()
+
+    runner.listeners.append(skip_after_two)
+    assert runner.run() == "completed"
+    d = read_session(tmp_path / "s.h5")
+    assert list(d.tables["trials"]["trial"]) == [0, 1, 5, 6, 7, 8, 9]
+    assert list(d.tables["trials"]["block"]) == [0, 0, 1, 1, 1, 1, 1]
+    assert [h.index for h in completed_history(d)] == [0, 1, 5, 6, 7, 8, 9]
+    assert "skip" in set(d.tables["events"]["kind"])
