@@ -37,6 +37,16 @@ def _mapping(d: SessionData) -> Mapping:
                    eigenvalues=fx["calibration/eigenvalues"], explained=float(fx["calibration/explained"]))
 
 
+def config_of(session: SessionData | str | Path):
+    """The resolved configuration a session file was recorded with (its config_toml)."""
+    d = session if isinstance(session, SessionData) else read_session(session)
+    try:
+        return resolve(tomllib.loads(str(d.attrs["config_toml"])), source=f"{d.path} config_toml")
+    except (KeyError, tomllib.TOMLDecodeError) as exc:
+        raise SessionFileError(f"{d.path} has no readable config_toml attribute ({exc}); "
+                               "it cannot be resumed") from None
+
+
 def completed_history(d: SessionData) -> list[TrialSummary]:
     """The completed (not interrupted) trials of a session file, as the curricula see them."""
     t = d.tables.get("trials", {})
@@ -83,11 +93,7 @@ def resume_session(old: str | Path, new: str | Path, estimator=None, listeners=(
     d = read_session(old)
     if d.attrs.get("status") == "completed":
         raise SessionFileError(f"{old} is a completed session; there is nothing to resume")
-    try:
-        config = resolve(tomllib.loads(str(d.attrs["config_toml"])))
-    except (KeyError, tomllib.TOMLDecodeError) as exc:
-        raise SessionFileError(f"{old} has no readable config_toml attribute ({exc}); "
-                               "it cannot be resumed") from None
+    config = config_of(d)
     mapping = _mapping(d)
     history = completed_history(d)
     n_done = len(history)
@@ -115,7 +121,3 @@ def resume_session(old: str | Path, new: str | Path, estimator=None, listeners=(
     session.runner.mapping = mapping
     session.runner.continue_from(history, estimator_state=d)
     return session
-
-
-#: The name the GUI and the estimator tests use (any glove source resumes the same way).
-resume_simulated = resume_session

@@ -49,18 +49,6 @@ def overrides_from_args(args) -> dict:
     return o
 
 
-def _config_of(path):
-    import tomllib
-
-    from sessions import config as cfg
-    from sessions.session_file import read_session
-
-    try:
-        return cfg.resolve(tomllib.loads(str(read_session(path).attrs.get("config_toml", ""))))
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path} holds no readable configuration ({exc})") from None
-
-
 def _resolved(args):
     from sessions import config as cfg
 
@@ -70,6 +58,7 @@ def _resolved(args):
 
 def run(args) -> int:
     from sessions.estimation import make_estimator
+    from sessions.resume import config_of
     from sessions.simulate import build_simulated
 
     out = Path(args.out)
@@ -90,7 +79,7 @@ def run(args) -> int:
 
     if not args.quiet:
         print("compiling numerical kernels (cached after the first run)...", flush=True)
-    warm = warm_up(_config_of(args.resume) if args.resume else _resolved(args))
+    warm = warm_up(config_of(args.resume) if args.resume else _resolved(args))
     if not args.quiet:
         print(f"  ready in {warm:.1f} s", flush=True)
     if args.resume:
@@ -101,7 +90,7 @@ def run(args) -> int:
         if overrides_from_args(args) or args.config:
             raise ConfigError("--resume continues with the interrupted session's own settings; "
                               "drop the other options")
-        config = _config_of(args.resume)
+        config = config_of(args.resume)
         session = resume_session(args.resume, out, estimator=make_estimator(config),
                                    listeners=(progress,))
     else:

@@ -24,9 +24,8 @@ from console.gui.wizard import CalibrationWizard
 from core.errors import ConsoleError
 from plugins import registry
 from sessions.estimation import make_estimator
-from console.commands.simulate import _config_of
 from sessions.resources import load_postures
-from sessions.resume import resume_session
+from sessions.resume import config_of, resume_session
 from sessions.simulate import build_session
 
 
@@ -112,7 +111,7 @@ class MainWindow(QMainWindow):
     def resume_session(self, old: Path, new: Path) -> None:
         """Continue an interrupted session into ``new`` with its own glove and settings."""
         try:
-            config = _config_of(old)
+            config = config_of(old)
             session = resume_session(old, new, estimator=make_estimator(config), pause_at_breaks=True)
         except ConsoleError as exc:
             self.setup.show_error(f"{old.name} cannot be resumed: {exc}")
