@@ -14,18 +14,42 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from core.model import synergy_step
+from core.model import DT, ETA, MU, SIGMA_U, synergy_step
 
 #: |x| beyond this many game units (or a non-finite value) ends a rollout as diverged
 DIVERGED = 1e4
 
 
+def residual_factor(C: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    """L (2 x 2, lower triangular) with L L^T = C P C^T, P the projector on the complement of
+    Phi's row space: the cursor's share of the joint command outside the synergies.
+
+    When C = W Phi exactly (our calibrations) L is zero. When it is not (the public data: C is
+    about 41 % outside Phi's span), the part u_perp = P u of the joint command is, by the model,
+    an Ornstein-Uhlenbeck process ``u_perp' = -eta mu u_perp + sigma_u P xi`` (the synergy terms
+    do not reach it), and it moves the cursor by ``v = C u_perp``: a 2-D OU process
+    ``v' = -eta mu v + sigma_u L zeta`` with zeta ~ N(0, I_2), exactly in distribution.
+    """
+    C = np.asarray(C, dtype=float)
+    phi = np.asarray(phi, dtype=float)
+    D = np.einsum("ij,ij->i", phi, phi)
+    P = np.eye(phi.shape[1]) - phi.T @ (phi / D[:, None])
+    M = C @ P @ C.T
+    M = 0.5 * (M + M.T)
+    vals, vecs = np.linalg.eigh(M)
+    if vals.max() <= 1e-12 * max(float(np.sum(C * C)), 1e-300):
+        return np.zeros((2, 2))
+    return np.linalg.cholesky(M + 1e-15 * np.eye(2) * vals.max())
+
+
 @njit(cache=True, nogil=True)
-def fixed_trial(p, W, D, x, w_hat, target, seed, n_samples, xs_out):
+def fixed_trial(p, W, D, x, w_hat, target, seed, n_samples, xs_out, L):
     """One trial of exactly ``n_samples`` samples, in place on ``x`` (2) and ``w_hat`` (2 x 4).
 
-    ``xs_out[:n_samples]`` receives the cursor at each sample (the first is the start).
-    Returns False when the state diverged (the rest of ``xs_out`` is then undefined).
+    ``xs_out[:n_samples]`` receives the cursor at each sample (the first is the start). ``L``
+    (2 x 2, :func:`residual_factor`) adds the cursor motion of the joint command outside the
+    synergies; when it is zero no extra noise is drawn. Returns False when the state diverged
+    (the rest of ``xs_out`` is then undefined).
     """
     np.random.seed(seed)
     d = np.zeros(4)
@@ -33,6 +57,12 @@ def fixed_trial(p, W, D, x, w_hat, target, seed, n_samples, xs_out):
     sq_d = np.sqrt(D)
     nu_u = np.empty(4)
     nu_q = np.empty(4)
+    residual = L[0, 0] != 0.0 or L[1, 0] != 0.0 or L[1, 1] != 0.0
+    v0 = 0.0
+    v1 = 0.0
+    dt = p[DT]
+    decay = p[ETA] * p[MU]
+    amp = p[SIGMA_U] * np.sqrt(dt)
     for k in range(n_samples):
         xs_out[k, 0] = x[0]
         xs_out[k, 1] = x[1]
@@ -45,6 +75,15 @@ def fixed_trial(p, W, D, x, w_hat, target, seed, n_samples, xs_out):
         for i in range(4):
             nu_q[i] = sq_d[i] * np.random.standard_normal()
         synergy_step(p, W, D, x, w_hat, d, s, target, nu_u, nu_q)
+        if residual:
+            z0 = np.random.standard_normal()
+            z1 = np.random.standard_normal()
+            x[0] += dt * v0
+            x[1] += dt * v1
+            n0 = amp * L[0, 0] * z0
+            n1 = amp * (L[1, 0] * z0 + L[1, 1] * z1)
+            v0 += -dt * decay * v0 + n0
+            v1 += -dt * decay * v1 + n1
     for r in range(2):
         for i in range(4):
             if not abs(w_hat[r, i]) < DIVERGED:
@@ -54,11 +93,12 @@ def fixed_trial(p, W, D, x, w_hat, target, seed, n_samples, xs_out):
 
 @njit(cache=True, nogil=True)
 def session_metrics(p, W, D, w_hat0, x0, starts, targets, n_samples, offsets, data_xs, re_sample,
-                    seeds, re_out, sot_out, te_out, w_hat_out, carry_x=False):
+                    seeds, re_out, sot_out, te_out, w_hat_out, carry_x, L):
     """Simulate a whole session of fixed-length trials and measure every trial.
 
     Per trial j (J trials): start cursor ``x0[j]``, previous target ``starts[j]``, target
-    ``targets[j]``, ``n_samples[j]`` samples, noise seed ``seeds[j]``; the participant's cursor
+    ``targets[j]``, ``n_samples[j]`` samples, noise seed ``seeds[j]``, residual factor ``L`` (see
+    :func:`fixed_trial`); the participant's cursor
     resampled on the model's time grid is ``data_xs[offsets[j]:offsets[j] + n_samples[j]]``.
     With ``carry_x`` only the first trial starts at ``x0[0]`` and every later one where the
     model's previous trial ended (the authors' session code); otherwise each starts at ``x0[j]``.
@@ -82,7 +122,7 @@ def session_metrics(p, W, D, w_hat0, x0, starts, targets, n_samples, offsets, da
         else:
             x[0] = xs[n_samples[j - 1] - 1, 0]
             x[1] = xs[n_samples[j - 1] - 1, 1]
-        if not fixed_trial(p, W, D, x, w_hat, targets[j], seeds[j], n, xs):
+        if not fixed_trial(p, W, D, x, w_hat, targets[j], seeds[j], n, xs, L):
             return j
         k = min(re_sample, n - 1)
         re_out[j] = np.hypot(xs[k, 0] - targets[j, 0], xs[k, 1] - targets[j, 1])

@@ -4,7 +4,9 @@ session is from the participant's, trial by trial.
 For a parameter vector ``[gamma, eta, mu, k_P, sigma_u, sigma_q]`` (with ``a`` and ``dt``
 fixed, W_hat(0) given) one evaluation simulates the participant's whole session with
 :func:`core.fit_kernels.session_metrics`: every trial as long as the participant's, to the
-same target from the same start, W_hat carried over. Then
+same target from the same start, W_hat carried over. Where the participant's C is not exactly
+W Phi (the public data), the cursor motion of the joint command outside the synergies is part
+of the simulation (:func:`core.fit_kernels.residual_factor`), as in the joint-space model. Then
 
 - ``f_RE  = || RE_model  - RE_data  ||_2`` over trials (game units),
 - ``f_SoT = || SoT_model - SoT_data ||_2`` over trials (dimensionless),
@@ -26,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.fit_kernels import session_metrics
+from core.fit_kernels import residual_factor, session_metrics
 from core.game import TARGETS, TIMEOUT_S
 from core.model import W_HAT_0_KAMBOJ, HMLParams
 from sessions.analysis.data import Participant, unique_times
@@ -60,6 +62,7 @@ class FitData:
     sot: np.ndarray
     dt: float
     re_sample: int
+    L: np.ndarray  #: (2, 2) cursor noise factor of the joint command outside the synergies
 
     @property
     def trials(self) -> int:
@@ -68,7 +71,7 @@ class FitData:
     def digest(self) -> str:
         """SHA-256 (first 16 hex digits) of the prepared arrays: which data a fit saw."""
         h = hashlib.sha256()
-        for a in (self.W, self.D, self.x0, self.targets, self.n_samples, self.data_xs):
+        for a in (self.W, self.D, self.L, self.x0, self.targets, self.n_samples, self.data_xs):
             h.update(np.ascontiguousarray(a).tobytes())
         return h.hexdigest()[:16]
 
@@ -91,7 +94,7 @@ def prepare(p: Participant, dt: float = 0.01, timeout: float = TIMEOUT_S) -> Fit
     return FitData(p.name, str(p.source), np.ascontiguousarray(p.W, dtype=float), D, np.array(x0),
                    np.array(starts), np.array(targets), n, offsets, np.vstack(xs),
                    np.array([tr.re for tr in p.trials]), np.array([tr.sot for tr in p.trials]),
-                   float(dt), int(np.floor(timeout / dt + 1e-9)))
+                   float(dt), int(np.floor(timeout / dt + 1e-9)), residual_factor(p.C, p.phi))
 
 
 def kernel_params(values, a: float = 10.0, dt: float = 0.01) -> np.ndarray:
@@ -114,7 +117,7 @@ def simulate(values, data: FitData, seed: int, a: float = 10.0, w_hat0=W_HAT_0_K
     done = session_metrics(kernel_params(values, a, data.dt), data.W, data.D,
                            np.ascontiguousarray(w_hat0, dtype=float), data.x0, data.starts, data.targets,
                            data.n_samples, data.offsets, data.data_xs, data.re_sample,
-                           trial_seeds(seed, J), re, sot, te, w_hat, carry_x)
+                           trial_seeds(seed, J), re, sot, te, w_hat, carry_x, data.L)
     return {"re": re, "sot": sot, "te": te, "w_hat": w_hat, "completed": int(done)}
 
 

@@ -27,7 +27,7 @@ def model_participant(n_trials=8, seed=5, values=TRUE, samples=(120, 180)):
         target = int(rng.choice([i for i in range(4) if i != start]))
         n = int(rng.integers(*samples))
         xs = np.empty((n, 2))
-        fixed_trial(p, W, D, x, w_hat, TARGETS[target], int(rng.integers(1 << 30)), n, xs)
+        fixed_trial(p, W, D, x, w_hat, TARGETS[target], int(rng.integers(1 << 30)), n, xs, np.zeros((2, 2)))
         t = np.arange(n) * 0.01 + np.r_[0.0, rng.uniform(-0.003, 0.003, n - 1)]
         q = rng.standard_normal((n, 20)) * 0.01
         from core.game import reach_error, straightness
