@@ -61,7 +61,7 @@ from plugins.heuristic import read_settings
 
 SPEC = {
     "horizon": (4, "int", (1, 8)),
-    "samples": (24, "int", (1, 100_000)),
+    "samples": (16, "int", (1, 100_000)),
     "tau": (0.2, "number", (0.0, None)),
     "beta_W": (100.0, "number", (0.0, None)),
     "beta_RE": (0.0, "number", (0.0, None)),
