@@ -1,5 +1,9 @@
 """A scaled-down fit of the public participant, compared with the published s01 parameters.
 
+Both selections are reported: the paper's rule (least f_RE, f_SoT below the runs' average) and
+``--select compare`` (the least-f_RE front member no worse than s01 on f_RE and f_SoT over
+``--select-seeds`` seeds shared with s01, seeds apart from the verification ones).
+
     python benchmarks/bench_fit.py [--runs 3] [--generations 20,20] [--population 40,24]
                                    [--workers 2] [--verify 20] [--threads] [--json out.json]
                                    [--figure docs/fit_s01.png]
@@ -37,7 +41,7 @@ def pair(text):
     return tuple(a * 2 if len(a) == 1 else a)
 
 
-def figure(path, data, fitted, s01, seed):
+def figure(path, data, fitted, s01, seed, paper=None):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -47,11 +51,14 @@ def figure(path, data, fitted, s01, seed):
         return np.convolve(v, np.ones(w) / w, mode="valid")
 
     a, b = simulate(fitted, data, seed), simulate(s01, data, seed)
+    c = simulate(paper, data, seed) if paper is not None else None
     fig, axes = plt.subplots(1, 2, figsize=(12, 4), dpi=110)
     for ax, key, label in ((axes[0], "re", "RE (game units)"), (axes[1], "sot", "SoT")):
         trials = np.arange(20, data.trials + 1)
         ax.plot(trials, smooth(getattr(data, key)), color="k", lw=1.5, label="participant (data)")
-        ax.plot(trials, smooth(a[key]), color="C0", lw=1.2, label="fit (this benchmark)")
+        ax.plot(trials, smooth(a[key]), color="C0", lw=1.2, label="fit, --select compare")
+        if c is not None:
+            ax.plot(trials, smooth(c[key]), color="C2", lw=1.0, label="fit, the paper's rule")
         ax.plot(trials, smooth(b[key]), color="C3", lw=1.2, ls="--", label="kamboj2024-s01")
         ax.set(xlabel="trial", ylabel=label, title=f"{label}, moving mean of 20 trials")
         ax.legend(fontsize=8)
@@ -70,6 +77,7 @@ def main():
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--verify", type=int, default=20)
+    ap.add_argument("--select-seeds", type=int, default=5)
     ap.add_argument("--threads", action="store_true", help="local threads instead of a Dask LocalCluster")
     ap.add_argument("--bounds", action="append", metavar="NAME=LOW:HIGH", help="search range (repeatable)")
     ap.add_argument("--json", help="write the measured figures here")
@@ -102,35 +110,43 @@ def main():
     with make_executor(None, args.workers, dask=not args.threads) as ex:
         print(f"executor: {ex.describe()}")
         t = time.perf_counter()
-        result = nsga.fit(data, settings, ex)
+        result = nsga.fit(data, settings, ex, rule="compare", reference=s01, select_seeds=args.select_seeds)
         fit_wall = time.perf_counter() - t
         evals = sum(r.evaluations for r in result.runs)
-        print(f"fit: {fit_wall:.0f} s wall, {evals} evaluations")
+        print(f"fit: {fit_wall:.0f} s wall, {evals} evaluations in the search "
+              f"(+ the front re-estimated on {args.select_seeds} seeds for the 'compare' choice)")
         t = time.perf_counter()
-        mine = evaluate_on_seeds(ex, data, result.params, seeds, settings.a, settings.w_hat0, settings.carry_x)
+        paper = evaluate_on_seeds(ex, data, result.paper_params, seeds, settings.a, settings.w_hat0, settings.carry_x)
+        mine = (evaluate_on_seeds(ex, data, result.params, seeds, settings.a, settings.w_hat0, settings.carry_x)
+                if result.rule == "compare" else paper)
         ref = evaluate_on_seeds(ex, data, s01, seeds, 10.0, s01_preset.w_hat0.tolist(), settings.carry_x)
         verify_wall = time.perf_counter() - t
     s01_est = ref["mean"]
     beating = [int(np.sum((r.front_F[:, 0] <= s01_est[0]) & (r.front_F[:, 1] <= s01_est[1]))) for r in result.runs]
-    print("chosen: " + ", ".join(f"{k} {v:.6g}" for k, v in zip(NAMES, result.params))
-          + f" (run {result.chosen_run + 1})")
-    for label, v in (("fit", mine), ("kamboj2024-s01", ref)):
-        m, s = v["mean"], v["std"]
-        print(f"{label:<15} on {len(seeds)} seeds: f_RE {m[0]:.4f} +- {s[0]:.4f}, f_SoT {m[1]:.4f} +- {s[1]:.4f}, "
-              f"f_TE {m[2]:.2f} +- {s[2]:.2f}")
+    print("paper's rule: " + ", ".join(f"{k} {v:.6g}" for k, v in zip(NAMES, result.paper_params)))
+    print("compare rule: " + ", ".join(f"{k} {v:.6g}" for k, v in zip(NAMES, result.params))
+          + f" ({result.rule}: {result.note})")
+    for label, v in (("paper's rule", paper), ("compare rule", mine), ("kamboj2024-s01", ref)):
+        m, sd = v["mean"], v["std"]
+        print(f"{label:<15} on {len(seeds)} seeds: f_RE {m[0]:.4f} +- {sd[0]:.4f}, f_SoT {m[1]:.4f} +- {sd[1]:.4f}, "
+              f"f_TE {m[2]:.2f} +- {sd[2]:.2f}")
     print(f"front members (in-search estimates) at least as good as s01 on f_RE and f_SoT, per run: {beating}")
     no_worse = bool(mine["mean"][0] <= ref["mean"][0] and mine["mean"][1] <= ref["mean"][1])
-    print(f"fit no worse than s01 on f_RE and f_SoT: {no_worse}")
+    paper_no_worse = bool(paper["mean"][0] <= ref["mean"][0] and paper["mean"][1] <= ref["mean"][1])
+    print(f"no worse than s01 on f_RE and f_SoT: compare rule {no_worse}, paper's rule {paper_no_worse}")
     if args.figure:
-        figure(args.figure, data, result.params, s01, seeds[0])
+        figure(args.figure, data, result.params, s01, seeds[0], result.paper_params)
         print(f"wrote {args.figure}")
     if args.json:
         Path(args.json).write_text(json.dumps({
             "settings": settings.describe(), "executor": "threads" if args.threads else "dask",
             "workers": args.workers, "evaluation_s": warm, "fit_wall_s": fit_wall, "verify_wall_s": verify_wall,
             "evaluations": evals, "params": dict(zip(NAMES, map(float, result.params))),
-            "chosen_run": result.chosen_run, "seeds": seeds,
+            "paper_params": dict(zip(NAMES, map(float, result.paper_params))), "rule": result.rule,
+            "note": result.note, "chosen_run": result.chosen_run, "seeds": seeds,
             "fit": {"mean": mine["mean"].tolist(), "std": mine["std"].tolist()},
+            "paper": {"mean": paper["mean"].tolist(), "std": paper["std"].tolist()},
+            "paper_no_worse": paper_no_worse,
             "s01": {"mean": ref["mean"].tolist(), "std": ref["std"].tolist()},
             "front_beating_s01": beating, "no_worse": no_worse,
             "fronts": [{"X": r.front_X.tolist(), "F": r.front_F.tolist()} for r in result.runs],

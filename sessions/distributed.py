@@ -106,7 +106,7 @@ class DaskExecutor:
             else:
                 n = workers or os.cpu_count() or 1
                 self._cluster = distributed.LocalCluster(
-                    n_workers=n, threads_per_worker=1, processes=processes, dashboard_address=None,
+                    n_workers=n, threads_per_worker=1, processes=processes, dashboard_address=":0",
                     silence_logs=40)
                 self.client = distributed.Client(self._cluster)
         except (OSError, TimeoutError) as exc:

@@ -67,6 +67,11 @@ def add_parser(sub):
                    help="seeds on which the chosen parameters are re-evaluated (default 10)")
     p.add_argument("--compare", metavar="PRESET",
                    help="also evaluate this preset (name or .toml) on the same seeds, e.g. kamboj2024-s01")
+    p.add_argument("--select", choices=("paper", "compare"), default="paper",
+                   help="paper: the appendix's rule (default); compare: the least-f_RE front member no worse "
+                        "than the --compare preset on f_RE and f_SoT (re-estimated on --select-seeds seeds)")
+    p.add_argument("--select-seeds", type=int, default=5,
+                   help="seeds shared by the front and the reference for --select compare (default 5)")
     p.add_argument("--mean-of", nargs="+", metavar="PRESET",
                    help="write the mean model of these presets instead of fitting")
     p.add_argument("--workers", type=int, default=0, help="Dask workers / threads (default: one per core)")
@@ -107,7 +112,7 @@ def run(args) -> int:
         compare = load_preset(args.compare)
     report = fit_files(args.files, args.out, settings, verify=args.verify, scheduler=args.scheduler,
                        workers=args.workers, dask=False if args.threads else None, progress=not args.quiet,
-                       compare=compare)
+                       compare=compare, rule=args.select, select_seeds=args.select_seeds)
     from sessions.fit.objective import NAMES
 
     for f in report.fits:
@@ -115,6 +120,10 @@ def run(args) -> int:
         print(f"{f.data.name}: " + ", ".join(f"{k} {x:.6g}" for k, x in zip(NAMES, f.result.params)))
         print(f"  fit      on {len(report.seeds)} seeds: f_RE {v[0]:.4f} +- {s[0]:.4f}, f_SoT {v[1]:.4f} "
               f"+- {s[1]:.4f}, f_TE {v[2]:.2f} +- {s[2]:.2f}")
+        if f.paper_verified is not None:
+            c, cs = f.paper_verified["mean"], f.paper_verified["std"]
+            print(f"  paper's rule would give: f_RE {c[0]:.4f} +- {cs[0]:.4f}, f_SoT {c[1]:.4f} +- {cs[1]:.4f}, "
+                  f"f_TE {c[2]:.2f} +- {cs[2]:.2f}")
         if f.compared is not None:
             c, cs = f.compared["mean"], f.compared["std"]
             print(f"  {compare.name:<8} on the same seeds: f_RE {c[0]:.4f} +- {cs[0]:.4f}, f_SoT {c[1]:.4f} "

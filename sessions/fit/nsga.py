@@ -126,6 +126,9 @@ class FitResult:
     runs: list = field(default_factory=list)
     chosen_run: int = 0
     settings: FitSettings | None = None
+    rule: str = "paper"  #: the selection that chose ``params`` ("paper" or "compare")
+    paper_params: np.ndarray | None = None  #: what the paper's rule chose (= params for rule "paper")
+    note: str = ""  #: how the choice was made, in words
 
 
 def _evaluate_chunk(data: FitData, X: np.ndarray, seeds: list, a: float, w_hat0, carry_x: bool) -> np.ndarray:
@@ -238,14 +241,73 @@ def select(runs: list[FitRun]) -> tuple[int, np.ndarray, np.ndarray]:
     return runs[best].index, offers[best][0], offers[best][1]
 
 
-def fit(data: FitData, settings: FitSettings, executor, on_generation=None) -> FitResult:
+SELECT_KEY = 8_888_888  #: task-index key of the seeds that re-estimate fronts for --select compare
+
+
+def evaluate_common(executor, data: FitData, X: np.ndarray, seeds: list, settings: FitSettings) -> np.ndarray:
+    """Mean objectives of every row of X over the same ``seeds`` (common random numbers, so that
+    the rows compare on equal noise); one task per chunk of (row, seed) pairs."""
+    X = np.atleast_2d(np.asarray(X, dtype=float))
+    rows = np.repeat(np.arange(len(X)), len(seeds))
+    all_seeds = [seeds[k % len(seeds)] for k in range(len(rows))]
+    shared = executor.share(data)
+    chunks = np.array_split(np.arange(len(rows)), min(len(rows), max(1, 2 * getattr(executor, "workers", 1))))
+    out = executor.map(_evaluate_chunk, [shared] * len(chunks), [X[rows[c]] for c in chunks],
+                       [[all_seeds[i] for i in c] for c in chunks], [settings.a] * len(chunks),
+                       [settings.w_hat0] * len(chunks), [settings.carry_x] * len(chunks), progress=False)
+    return np.vstack(out).reshape(len(X), len(seeds), 3).mean(axis=1)
+
+
+def select_no_worse(runs: list[FitRun], data: FitData, settings: FitSettings, executor, reference,
+                    n_seeds: int = 5):
+    """The least-f_RE member of the runs' pooled final fronts whose f_RE and f_SoT, re-estimated
+    on ``n_seeds`` fresh seeds shared with the ``reference`` parameters, are both no worse than
+    the reference's on those seeds. Returns (X, F re-estimated, reference F) or None if no
+    member qualifies. The seeds come from (fit seed, SELECT_KEY, r), apart from the search's and
+    the verification's."""
+    X = np.unique(np.vstack([r.front_X for r in runs]), axis=0)
+    seeds = [task_seed(settings.seed, SELECT_KEY, r) for r in range(n_seeds)]
+    F = evaluate_common(executor, data, np.vstack([X, np.asarray(reference, dtype=float)[None]]), seeds, settings)
+    F, ref = F[:-1], F[-1]
+    ok = np.flatnonzero((F[:, 0] <= ref[0]) & (F[:, 1] <= ref[1]))
+    if not len(ok):
+        return None
+    k = ok[np.argmin(F[ok, 0])]
+    return X[k], F[k], ref
+
+
+def fit(data: FitData, settings: FitSettings, executor, on_generation=None, rule: str = "paper",
+        reference=None, select_seeds: int = 5) -> FitResult:
     """``settings.runs`` NSGA-II runs one after another (each spreads its evaluations over the
-    executor) and the selection rule."""
+    executor) and the selection.
+
+    ``rule`` "paper": the appendix's rule (:func:`select`). "compare": the least-f_RE front member
+    no worse than ``reference`` (6 parameter values) on f_RE and f_SoT (:func:`select_no_worse`);
+    if none is, the paper's choice stands and ``note`` says so.
+    """
     if settings.runs < 1:
         raise ValueError("a fit needs at least one run")
+    if rule not in ("paper", "compare") or (rule == "compare" and reference is None):
+        raise ValueError("rule must be 'paper', or 'compare' with reference parameters")
     runs = [run_nsga2(data, settings, executor, r, on_generation) for r in range(settings.runs)]
     chosen, X, F = select(runs)
-    return FitResult(data.name, X, F, runs, chosen, settings)
+    result = FitResult(data.name, X, F, runs, chosen, settings, "paper", X.copy(),
+                       f"the paper's rule: run {chosen + 1} of {settings.runs}'s least-f_RE front member "
+                       "(f_SoT below the runs' average)")
+    if rule == "compare":
+        found = select_no_worse(runs, data, settings, executor, reference, select_seeds)
+        if found is None:
+            result.note += ("; no front member was no worse than the reference on f_RE and f_SoT over "
+                            f"{select_seeds} seeds, so the paper's choice stands")
+        else:
+            Xc, Fc, ref = found
+            result.params, result.objectives, result.rule = Xc, Fc, "compare"
+            result.chosen_run = next(r.index for r in runs if any(np.array_equal(Xc, x) for x in r.front_X))
+            result.note = (f"the least-f_RE front member no worse than the reference on f_RE and f_SoT over "
+                           f"{select_seeds} shared seeds (reference {ref[0]:.4g} / {ref[1]:.4g}, chosen "
+                           f"{Fc[0]:.4g} / {Fc[1]:.4g}); the paper's rule would have taken run {chosen + 1}'s "
+                           "least-f_RE member")
+    return result
 
 
 def mean_params(param_sets) -> np.ndarray:

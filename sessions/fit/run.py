@@ -53,6 +53,7 @@ class ParticipantFit:
     compared: dict | None
     path: Path | None = None
     mean_model: dict | None = None  #: the mean model's objectives on this participant (several files)
+    paper_verified: dict | None = None  #: with --select compare: the paper's rule's choice, verified
 
 
 @dataclass
@@ -70,12 +71,14 @@ def _slug(name: str) -> str:
 
 def fit_files(paths, out, settings: nsga.FitSettings, *, verify: int = 10, scheduler: str | None = None,
               workers: int = 0, dask: bool | None = None, progress: bool = True, compare=None,
-              name: str | None = None, log=print) -> FitReport:
+              name: str | None = None, log=print, rule: str = "paper", select_seeds: int = 5) -> FitReport:
     """Fit every participant of ``paths`` and write the preset(s); see the module docstring.
 
     ``dask`` None: Dask when the cluster extra is installed (a LocalCluster of ``workers``
     processes, or ``scheduler``), otherwise local threads with a note. ``compare``: a
-    ModelPreset evaluated on the same verification seeds.
+    ModelPreset evaluated on the same verification seeds. ``rule``: "paper" (the appendix's
+    selection) or "compare" (the least-f_RE front member no worse than ``compare`` on f_RE and
+    f_SoT over ``select_seeds`` seeds, see :func:`sessions.fit.nsga.select_no_worse`).
     """
     require("pymoo", "fit", "fit")
     out = Path(out)
@@ -83,8 +86,10 @@ def fit_files(paths, out, settings: nsga.FitSettings, *, verify: int = 10, sched
         raise ConfigError(f"--out {out} must end in .toml (a model preset)")
     if not out.parent.exists():
         raise ConfigError(f"folder {out.parent} does not exist; create it or choose another --out")
-    if verify < 1:
-        raise ConfigError("--verify must be at least 1")
+    if verify < 1 or select_seeds < 1:
+        raise ConfigError("--verify and --select-seeds must be at least 1")
+    if rule == "compare" and compare is None:
+        raise ConfigError("--select compare needs --compare PRESET (the model to be no worse than)")
     participants = load_many(paths)
     datas = [prepare(p) for p in participants]
     if dask is None:
@@ -111,19 +116,24 @@ def fit_files(paths, out, settings: nsga.FitSettings, *, verify: int = 10, sched
                                unit="gen", file=sys.stderr, dynamic_ncols=True)
                 except ImportError:
                     bar = None
+            ref = [getattr(compare.params, k) for k in NAMES] if compare is not None else None
             try:
-                result = nsga.fit(data, settings, ex, on_generation=(lambda g: bar.update(1)) if bar else None)
+                result = nsga.fit(data, settings, ex, on_generation=(lambda g: bar.update(1)) if bar else None,
+                                  rule=rule, reference=ref, select_seeds=select_seeds)
             finally:
                 if bar is not None:
                     bar.close()
             verified = evaluate_on_seeds(ex, data, result.params, seeds, settings.a, settings.w_hat0,
                                          settings.carry_x)
-            compared = None
+            compared = paper = None
             if compare is not None:
-                ref = [getattr(compare.params, k) for k in NAMES]
                 compared = evaluate_on_seeds(ex, data, ref, seeds, compare.params.a, compare.w_hat0.tolist(),
                                              settings.carry_x)
-            report.fits.append(ParticipantFit(data, result, verified, compared))
+            if result.rule != "paper":
+                paper = evaluate_on_seeds(ex, data, result.paper_params, seeds, settings.a, settings.w_hat0,
+                                          settings.carry_x)
+            log(f"{data.name}: chosen by {result.note}")
+            report.fits.append(ParticipantFit(data, result, verified, compared, paper_verified=paper))
         if len(datas) > 1:
             report.mean_params = nsga.mean_params([f.result.params for f in report.fits])
             for f in report.fits:
@@ -141,8 +151,7 @@ def _write(report: FitReport, out: Path, settings: nsga.FitSettings, name: str |
         v = f.verified["mean"]
         prov = (f"Fitted by curriculum-console fit with NSGA-II (pymoo) to {Path(f.data.source).name} "
                 f"({f.data.trials} trials, data digest {f.data.digest()}): {settings.describe()}. "
-                f"Run {f.result.chosen_run + 1} of {settings.runs} chosen by the paper's rule (least f_RE "
-                f"with f_SoT below the runs' average). On {len(report.seeds)} verification seeds: f_RE "
+                f"Chosen by {f.result.note}. On {len(report.seeds)} verification seeds: f_RE "
                 f"{v[0]:.4g}, f_SoT {v[1]:.4g}, f_TE {v[2]:.4g}. a = {settings.a:g}, dt = 0.01 s, "
                 f"W_hat(0) = {np.asarray(settings.w_hat0).tolist()}.")
         doc = preset_document(preset_name, f.result.params, description=f"HML fit of participant {f.data.name}",

@@ -60,7 +60,7 @@ def test_a_study_is_identical_on_one_and_two_dask_workers():
     for n in (1, 2):
         # an existing cluster given by its address, as --scheduler does
         with distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=False,
-                                      dashboard_address=None) as cluster:
+                                      dashboard_address=":0") as cluster:
             got = run_study(specs, progress=False, scheduler=cluster.scheduler_address)
         assert [r.spec for r in got] == specs
         for a, b in zip(threads, got):

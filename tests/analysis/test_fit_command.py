@@ -92,6 +92,8 @@ def test_fit_mistakes_are_one_line(tmp_path, capsys, synthetic_participant):
         assert err.count("\n") == 1 and text in err, err
     assert main(["fit", "--out", str(tmp_path / "m.toml")]) == 2
     assert "needs session files" in capsys.readouterr().err
+    assert main(["fit", str(path), "--out", str(tmp_path / "m.toml"), "--select", "compare", "--threads"]) == 2
+    assert "--select compare needs --compare PRESET" in capsys.readouterr().err
 
 
 def test_a_missing_fit_extra_is_one_clear_line(monkeypatch, tmp_path, capsys, synthetic_participant):

@@ -5,7 +5,7 @@ import pytest
 
 pytest.importorskip("pymoo", reason="the fit extra (pymoo) is not installed")
 
-from sessions.distributed import ThreadExecutor  # noqa: E402
+from sessions.distributed import ThreadExecutor, task_seed  # noqa: E402,F401
 from sessions.fit import nsga  # noqa: E402
 from sessions.fit.objective import objectives, prepare  # noqa: E402
 
@@ -75,3 +75,27 @@ def test_the_mean_model_is_the_arithmetic_mean():
     np.testing.assert_allclose(nsga.mean_params([[1, 2, 3, 4, 5, 6], [3, 2, 1, 0, 1, 2]]), [2, 2, 2, 2, 3, 4])
     with pytest.raises(ValueError):
         nsga.mean_params([[1, 2, 3]])
+
+
+def test_select_compare_takes_a_front_member_no_worse_than_the_reference(synthetic_participant):
+    from sessions.fit.objective import mean_objectives
+
+    data = prepare(synthetic_participant)
+    weak = [0.02, 1.0, 5.0, 0.8, 2.0, 0.5]  # a sluggish, noisy learner: easy to beat
+    with ThreadExecutor(2) as ex:
+        res = nsga.fit(data, TINY, ex, rule="compare", reference=weak, select_seeds=3)
+        assert res.rule == "compare" and "no worse than the reference" in res.note
+        seeds = [task_seed(TINY.seed, nsga.SELECT_KEY, r) for r in range(3)]
+        mine = mean_objectives(res.params, data, seeds)["mean"]
+        ref = mean_objectives(weak, data, seeds)["mean"]
+        np.testing.assert_allclose(res.objectives, mine)  # the recorded F are those common-seed means
+        assert mine[0] <= ref[0] and mine[1] <= ref[1]
+        # of the pooled front, nothing qualifying has a smaller f_RE
+        X = np.unique(np.vstack([r.front_X for r in res.runs]), axis=0)
+        F = np.array([mean_objectives(x, data, seeds)["mean"] for x in X])
+        ok = (F[:, 0] <= ref[0]) & (F[:, 1] <= ref[1])
+        assert mine[0] == pytest.approx(F[ok, 0].min())
+        # a front of diverging parameter sets beats nothing: the paper's choice stands
+        wild = np.array([[0.1, 100.0, 5.0, 1.0, 0.8, 0.1]])
+        bad = nsga.FitRun(0, wild, np.full((1, 3), 1e6), wild, np.full((1, 3), 1e6), 1, 0.0)
+        assert nsga.select_no_worse([bad], data, TINY, ex, weak, 2) is None
