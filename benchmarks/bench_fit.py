@@ -80,6 +80,7 @@ def main():
     ap.add_argument("--select-seeds", type=int, default=5)
     ap.add_argument("--threads", action="store_true", help="local threads instead of a Dask LocalCluster")
     ap.add_argument("--bounds", action="append", metavar="NAME=LOW:HIGH", help="search range (repeatable)")
+    ap.add_argument("--init", nargs="+", metavar="PRESET", help="warm start from these presets")
     ap.add_argument("--json", help="write the measured figures here")
     ap.add_argument("--figure", help="write the RE/SoT comparison figure here (.png)")
     args = ap.parse_args()
@@ -102,7 +103,8 @@ def main():
 
     from console.commands.fit import _bounds
 
-    settings = nsga.FitSettings(seed=args.seed, bounds=_bounds(args.bounds)).scaled(
+    init = tuple(tuple(getattr(load_preset(n).params, k) for k in NAMES) for n in (args.init or []))
+    settings = nsga.FitSettings(seed=args.seed, bounds=_bounds(args.bounds), init=init).scaled(
         generations=pair(args.generations), population=pair(args.population), runs=args.runs,
         resample_every=args.resample_every, resamples=args.resamples)
     print(settings.describe())

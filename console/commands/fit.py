@@ -67,6 +67,9 @@ def add_parser(sub):
                    help="seeds on which the chosen parameters are re-evaluated (default 10)")
     p.add_argument("--compare", metavar="PRESET",
                    help="also evaluate this preset (name or .toml) on the same seeds, e.g. kamboj2024-s01")
+    p.add_argument("--init", nargs="+", metavar="PRESET",
+                   help="warm start: put these presets' parameters into every run's first population "
+                        "(e.g. the published kamboj2024-s01 ... s06)")
     p.add_argument("--select", choices=("paper", "compare"), default="paper",
                    help="paper: the appendix's rule (default); compare: the least-f_RE front member no worse "
                         "than the --compare preset on f_RE and f_SoT (re-estimated on --select-seeds seeds)")
@@ -102,19 +105,28 @@ def run(args) -> int:
         raise ConfigError("--a must be > 0")
     from sessions.fit.nsga import FitSettings
 
-    settings = FitSettings(bounds=_bounds(args.bounds), a=args.a, seed=args.seed, carry_x=args.carry_cursor).scaled(
+    from sessions.fit.objective import NAMES
+    from sessions.resources import load_preset
+
+    bounds = _bounds(args.bounds)
+    init = []
+    for name in args.init or []:
+        pr = load_preset(name)
+        vec = [getattr(pr.params, k) for k in NAMES]
+        outside = [k for k, v, (lo, hi) in zip(NAMES, vec, bounds) if not lo <= v <= hi]
+        if outside:
+            raise ConfigError(f"--init {name}: {', '.join(outside)} outside the search box; widen it with --bounds")
+        if pr.params.a != args.a:
+            raise ConfigError(f"--init {name} has a = {pr.params.a:g}, the fit uses --a {args.a:g}")
+        init.append(tuple(vec))
+    settings = FitSettings(bounds=bounds, a=args.a, seed=args.seed, carry_x=args.carry_cursor,
+                           init=tuple(init)).scaled(
         generations=_pair("generations", args.generations), population=_pair("population", args.population),
         runs=args.runs, resample_every=args.resample_every, resamples=args.resamples)
-    compare = None
-    if args.compare:
-        from sessions.resources import load_preset
-
-        compare = load_preset(args.compare)
+    compare = load_preset(args.compare) if args.compare else None
     report = fit_files(args.files, args.out, settings, verify=args.verify, scheduler=args.scheduler,
                        workers=args.workers, dask=False if args.threads else None, progress=not args.quiet,
                        compare=compare, rule=args.select, select_seeds=args.select_seeds)
-    from sessions.fit.objective import NAMES
-
     for f in report.fits:
         v, s = f.verified["mean"], f.verified["std"]
         print(f"{f.data.name}: " + ", ".join(f"{k} {x:.6g}" for k, x in zip(NAMES, f.result.params)))

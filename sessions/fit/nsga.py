@@ -72,6 +72,7 @@ class FitSettings:
     w_hat0: tuple = tuple(map(tuple, W_HAT_0_KAMBOJ))
     seed: int = 1
     carry_x: bool = False  #: model trials start where the model's previous one ended (else at the data's start)
+    init: tuple = ()  #: parameter vectors (6 each) placed in every run's first population (warm start)
 
     def scaled(self, generations=None, population=None, runs=None, resample_every=None, resamples=None):
         """A copy with the phases' generations/populations (pairs) and the other counts replaced."""
@@ -88,7 +89,8 @@ class FitSettings:
 
     def describe(self) -> str:
         ex, ep = self.exploration, self.exploitation
-        return (f"{self.runs} run(s) of NSGA-II; exploration {ex.generations} generations x population "
+        start = f"warm start from {len(self.init)} parameter set(s); " if self.init else ""
+        return (f"{self.runs} run(s) of NSGA-II; {start}exploration {ex.generations} generations x population "
                 f"{ex.population} (SBX {ex.sbx_prob:g}/eta {ex.sbx_eta:g}, PM {ex.pm_prob:g}/eta {ex.pm_eta:g}); "
                 f"exploitation {ep.generations} x {ep.population} (SBX {ep.sbx_prob:g}/eta {ep.sbx_eta:g}, "
                 f"PM {ep.pm_prob:g}/eta {ep.pm_eta:g}), front resampled {ep.resamples}x every "
@@ -212,6 +214,20 @@ def _run_phase(problem, algorithm, phase: PhaseSettings, evaluate: BatchEvaluato
     return algorithm.pop
 
 
+def initial_population(settings: FitSettings, run: int):
+    """None (pymoo's uniform random sampling) or, with ``settings.init``, those parameter vectors
+    followed by uniform random ones in the box (seeded from (seed, run, 0)) up to the population."""
+    if not settings.init:
+        return None
+    lo, hi = np.array(settings.bounds, dtype=float).T
+    given = np.atleast_2d(np.asarray(settings.init, dtype=float))
+    if given.shape[1] != len(NAMES) or np.any(given < lo) or np.any(given > hi):
+        raise ValueError("warm-start parameters must be 6-vectors inside the search box")
+    n = max(settings.exploration.population - len(given), 0)
+    rng = np.random.default_rng(task_seed(settings.seed, run, 0))
+    return np.vstack([given, lo + rng.random((n, len(NAMES))) * (hi - lo)])
+
+
 def run_nsga2(data: FitData, settings: FitSettings, executor, run: int = 0, on_generation=None) -> FitRun:
     """One two-phase NSGA-II run on ``executor``; returns its final front."""
     from pymoo.algorithms.moo.nsga2 import RankAndCrowding
@@ -220,8 +236,8 @@ def run_nsga2(data: FitData, settings: FitSettings, executor, run: int = 0, on_g
     t0 = time.perf_counter()
     problem = _problem(settings)
     evaluate = BatchEvaluator(data, settings, executor, run)
-    pop = _run_phase(problem, _algorithm(settings.exploration), settings.exploration, evaluate,
-                     task_seed(settings.seed, run, 1), on_generation)
+    pop = _run_phase(problem, _algorithm(settings.exploration, initial_population(settings, run)),
+                     settings.exploration, evaluate, task_seed(settings.seed, run, 1), on_generation)
     start = RankAndCrowding().do(problem, pop, n_survive=min(settings.exploitation.population, len(pop)),
                                  random_state=np.random.default_rng(task_seed(settings.seed, run, 3)))
     pop = _run_phase(problem, _algorithm(settings.exploitation, sampling=start), settings.exploitation,

@@ -85,7 +85,9 @@ def test_fit_mistakes_are_one_line(tmp_path, capsys, synthetic_participant):
     cases = [(["--out", str(tmp_path / "m.txt")], ".toml"),
              (["--out", str(tmp_path / "m.toml"), "--generations", "0,4"], "--generations"),
              (["--out", str(tmp_path / "m.toml"), "--bounds", "kp=0:1"], "--bounds names 'kp'"),
-             (["--out", str(tmp_path / "no" / "m.toml")], "does not exist")]
+             (["--out", str(tmp_path / "no" / "m.toml")], "does not exist"),
+             (["--out", str(tmp_path / "m.toml"), "--init", "kamboj2024-s01", "--bounds", "gamma=0.1:0.2"],
+              "gamma outside the search box")]
     for extra, text in cases:
         assert main(["fit", str(path), *extra, "--threads", "--quiet"]) == 2
         err = capsys.readouterr().err

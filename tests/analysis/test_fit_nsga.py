@@ -99,3 +99,19 @@ def test_select_compare_takes_a_front_member_no_worse_than_the_reference(synthet
         wild = np.array([[0.1, 100.0, 5.0, 1.0, 0.8, 0.1]])
         bad = nsga.FitRun(0, wild, np.full((1, 3), 1e6), wild, np.full((1, 3), 1e6), 1, 0.0)
         assert nsga.select_no_worse([bad], data, TINY, ex, weak, 2) is None
+
+
+def test_a_warm_start_puts_the_given_parameters_first():
+    from tests.analysis.conftest import TRUE
+
+    s = TINY.scaled(population=(10, 8))
+    assert nsga.initial_population(s, 0) is None
+    warm = nsga.FitSettings(runs=1, seed=3, init=(tuple(TRUE),)).scaled(generations=(2, 2), population=(10, 8))
+    X = nsga.initial_population(warm, 0)
+    lo, hi = np.array(warm.bounds).T
+    assert X.shape == (10, 6) and np.array_equal(X[0], TRUE)
+    assert np.all(X >= lo) and np.all(X <= hi)
+    np.testing.assert_array_equal(X, nsga.initial_population(warm, 0))  # seeded
+    assert not np.array_equal(X[1:], nsga.initial_population(warm, 1)[1:])  # another run, other draws
+    with pytest.raises(ValueError):
+        nsga.initial_population(nsga.FitSettings(init=((9.0, 1, 1, 1, 1, 1),)), 0)  # gamma outside the box
