@@ -28,19 +28,26 @@ enabled = false
 """
 
 
-@pytest.fixture
-def running(qtbot, window, tmp_path):
-    """A long session (random curriculum, no estimator) calibrated and started from the GUI."""
-    config = tmp_path / "long.toml"
-    config.write_text(LONG_SESSION)
-    out = tmp_path / "P050-long.h5"
-    set_up(qtbot, window, config, out, pseudonym="P050")
+def start_from_gui(qtbot, window, tmp_path, toml: str, name: str, pseudonym: str):
+    """Set up a session from ``toml`` (random curriculum), calibrate it in the wizard and start
+    it, as an experimenter would; returns the session panel and the output file."""
+    config = tmp_path / f"{name}.toml"
+    config.write_text(toml)
+    out = tmp_path / f"{pseudonym}-{name}.h5"
+    set_up(qtbot, window, config, out, pseudonym=pseudonym)
     window.setup.curriculum.setCurrentText("random")
     qtbot.mouseClick(window.setup.start, Qt.LeftButton)
     calibrate_all(qtbot, window.wizard)
     qtbot.mouseClick(window.wizard.button(QWizard.FinishButton), Qt.LeftButton)
     panel = window.panel
     qtbot.mouseClick(panel.start_button, Qt.LeftButton)
+    return panel, out
+
+
+@pytest.fixture
+def running(qtbot, window, tmp_path):
+    """A long session (random curriculum, no estimator) calibrated and started from the GUI."""
+    panel, out = start_from_gui(qtbot, window, tmp_path, LONG_SESSION, "long", "P050")
     qtbot.waitUntil(lambda: len(panel.plots.series.k) >= 2, timeout=30000)
     return panel, out
 
@@ -152,16 +159,7 @@ enabled = false
 
 
 def test_skip_to_next_block_ends_the_block_and_training_goes_on(qtbot, window, tmp_path):
-    config = tmp_path / "two.toml"
-    config.write_text(TWO_BLOCKS)
-    out = tmp_path / "P051-skip.h5"
-    set_up(qtbot, window, config, out, pseudonym="P051")
-    window.setup.curriculum.setCurrentText("random")
-    qtbot.mouseClick(window.setup.start, Qt.LeftButton)
-    calibrate_all(qtbot, window.wizard)
-    qtbot.mouseClick(window.wizard.button(QWizard.FinishButton), Qt.LeftButton)
-    panel = window.panel
-    qtbot.mouseClick(panel.start_button, Qt.LeftButton)
+    panel, out = start_from_gui(qtbot, window, tmp_path, TWO_BLOCKS, "skip", "P051")
     qtbot.waitUntil(lambda: panel.skip_button.isEnabled() and len(panel.prepared.runner.history) >= 2,
                     timeout=30000)
     qtbot.mouseClick(panel.skip_button, Qt.LeftButton)
