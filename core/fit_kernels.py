@@ -15,6 +15,7 @@ import numpy as np
 from numba import njit
 
 from core.model import DT, ETA, MU, SIGMA_U, synergy_step
+from core.rollout import synergy_noise
 
 #: |x| beyond this many game units (or a non-finite value) ends a rollout as diverged
 DIVERGED = 1e4
@@ -70,10 +71,7 @@ def fixed_trial(p, W, D, x, w_hat, target, seed, n_samples, xs_out, L):
             return False
         if k == n_samples - 1:
             break
-        for i in range(4):
-            nu_u[i] = sq_d[i] * np.random.standard_normal()
-        for i in range(4):
-            nu_q[i] = sq_d[i] * np.random.standard_normal()
+        synergy_noise(sq_d, nu_u, nu_q)
         synergy_step(p, W, D, x, w_hat, d, s, target, nu_u, nu_q)
         if residual:
             z0 = np.random.standard_normal()

@@ -15,6 +15,16 @@ from core.model import synergy_step
 
 
 @njit(cache=True, nogil=True)
+def synergy_noise(sq_d, nu_u, nu_q):
+    """Fill ``nu_u`` then ``nu_q`` (4 each) with N(0, diag(D)) draws, ``sq_d = sqrt(D)``, from
+    numba's generator: the synergy-space image ``Phi xi`` of standard normal joint noise."""
+    for i in range(4):
+        nu_u[i] = sq_d[i] * np.random.standard_normal()
+    for i in range(4):
+        nu_q[i] = sq_d[i] * np.random.standard_normal()
+
+
+@njit(cache=True, nogil=True)
 def synergy_trial(p, W, D, x, w_hat, target, seed, max_steps, xs_out):
     """Run one trial in place on ``x`` (2) and ``w_hat`` (2 x 4).
 
@@ -32,9 +42,6 @@ def synergy_trial(p, W, D, x, w_hat, target, seed, max_steps, xs_out):
         xs_out[k, 1] = x[1]
         if captured(xs_out, k + 1, target, CAPTURE_SAMPLES, CAPTURE_VARIANCE):
             return k + 1, True
-        for i in range(4):
-            nu_u[i] = sq_d[i] * np.random.standard_normal()
-        for i in range(4):
-            nu_q[i] = sq_d[i] * np.random.standard_normal()
+        synergy_noise(sq_d, nu_u, nu_q)
         synergy_step(p, W, D, x, w_hat, d, s, target, nu_u, nu_q)
     return max_steps, False
