@@ -111,6 +111,8 @@ class FitRun:
     pop_F: np.ndarray
     evaluations: int
     wall_s: float
+    archive_X: np.ndarray | None = None  #: every parameter set evaluated in the run (rows)
+    archive_F: np.ndarray | None = None  #: their single-evaluation objectives
 
     def best_re(self) -> tuple[np.ndarray, np.ndarray]:
         """The front member with the least f_RE (this run's offer to the selection rule)."""
@@ -148,6 +150,8 @@ class BatchEvaluator:
         self.batch = 0
         self.evaluations = 0
         self.chunks = chunks or max(1, 2 * getattr(executor, "workers", 1))
+        self.archive_X: list[np.ndarray] = []
+        self.archive_F: list[np.ndarray] = []
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
         X = np.atleast_2d(np.asarray(X, dtype=float))
@@ -159,7 +163,10 @@ class BatchEvaluator:
                                 [[seeds[i] for i in p] for p in parts], [self.settings.a] * len(parts),
                                 [self.settings.w_hat0] * len(parts), [self.settings.carry_x] * len(parts),
                                 progress=False)
-        return np.vstack(out)
+        F = np.vstack(out)
+        self.archive_X.append(X)
+        self.archive_F.append(F)
+        return F
 
 
 def _problem(settings: FitSettings):
@@ -244,7 +251,8 @@ def run_nsga2(data: FitData, settings: FitSettings, executor, run: int = 0, on_g
                      evaluate, task_seed(settings.seed, run, 2), on_generation)
     X, F = pop.get("X"), pop.get("F").astype(float)
     front = NonDominatedSorting().do(F, only_non_dominated_front=True)
-    return FitRun(run, X[front], F[front], X, F, evaluate.evaluations, time.perf_counter() - t0)
+    return FitRun(run, X[front], F[front], X, F, evaluate.evaluations, time.perf_counter() - t0,
+                  np.vstack(evaluate.archive_X), np.vstack(evaluate.archive_F))
 
 
 def select(runs: list[FitRun]) -> tuple[int, np.ndarray, np.ndarray]:
@@ -275,16 +283,28 @@ def evaluate_common(executor, data: FitData, X: np.ndarray, seeds: list, setting
 
 
 def select_no_worse(runs: list[FitRun], data: FitData, settings: FitSettings, executor, reference,
-                    n_seeds: int = 5):
-    """The least-f_RE member of the runs' pooled final fronts whose f_RE and f_SoT, re-estimated
-    on ``n_seeds`` fresh seeds shared with the ``reference`` parameters, are both no worse than
-    the reference's on those seeds. Returns (X, F re-estimated, reference F) or None if no
-    member qualifies. The seeds come from (fit seed, SELECT_KEY, r), apart from the search's and
-    the verification's."""
-    X = np.unique(np.vstack([r.front_X for r in runs]), axis=0)
+                    n_seeds: int = 5, max_candidates: int = 64):
+    """The least-f_RE parameter set no worse than ``reference`` on f_RE and f_SoT, re-estimated
+    on ``n_seeds`` fresh seeds shared by every candidate and the reference (common random
+    numbers). Candidates: the runs' final fronts plus the ``max_candidates`` archived
+    evaluations closest to the reference's corner (f_RE and f_SoT within one single-evaluation
+    SD of the reference's mean, by in-search estimates). Returns (X, F, reference F) or None.
+    The seeds come from (fit seed, SELECT_KEY, r), apart from the search's and the verification's.
+    """
     seeds = [task_seed(settings.seed, SELECT_KEY, r) for r in range(n_seeds)]
-    F = evaluate_common(executor, data, np.vstack([X, np.asarray(reference, dtype=float)[None]]), seeds, settings)
-    F, ref = F[:-1], F[-1]
+    ref_all = np.array([_evaluate_chunk(data, np.asarray(reference, dtype=float)[None], [s], settings.a,
+                                        settings.w_hat0, settings.carry_x)[0] for s in seeds])
+    ref, sd = ref_all.mean(axis=0), (ref_all.std(axis=0, ddof=1) if n_seeds > 1 else np.zeros(3))
+    pool = [np.vstack([r.front_X for r in runs])]
+    if all(r.archive_X is not None for r in runs):
+        AX = np.vstack([r.archive_X for r in runs])
+        AF = np.vstack([r.archive_F for r in runs])
+        excess = np.maximum(AF[:, 0] - ref[0], 0) / max(sd[0], 1e-12) + \
+            np.maximum(AF[:, 1] - ref[1], 0) / max(sd[1], 1e-12)
+        near = np.flatnonzero(excess <= 1.0)
+        pool.append(AX[near[np.argsort(excess[near], kind="stable")][:max_candidates]])
+    X = np.unique(np.vstack(pool), axis=0)
+    F = evaluate_common(executor, data, X, seeds, settings)
     ok = np.flatnonzero((F[:, 0] <= ref[0]) & (F[:, 1] <= ref[1]))
     if not len(ok):
         return None
@@ -297,9 +317,10 @@ def fit(data: FitData, settings: FitSettings, executor, on_generation=None, rule
     """``settings.runs`` NSGA-II runs one after another (each spreads its evaluations over the
     executor) and the selection.
 
-    ``rule`` "paper": the appendix's rule (:func:`select`). "compare": the least-f_RE front member
-    no worse than ``reference`` (6 parameter values) on f_RE and f_SoT (:func:`select_no_worse`);
-    if none is, the paper's choice stands and ``note`` says so.
+    ``rule`` "paper": the appendix's rule (:func:`select`). "compare": the least-f_RE candidate
+    (final fronts and archived evaluations near the reference) no worse than ``reference`` (6
+    parameter values) on f_RE and f_SoT over shared seeds (:func:`select_no_worse`); if none is,
+    the paper's choice stands and ``note`` says so.
     """
     if settings.runs < 1:
         raise ValueError("a fit needs at least one run")
@@ -313,13 +334,14 @@ def fit(data: FitData, settings: FitSettings, executor, on_generation=None, rule
     if rule == "compare":
         found = select_no_worse(runs, data, settings, executor, reference, select_seeds)
         if found is None:
-            result.note += ("; no front member was no worse than the reference on f_RE and f_SoT over "
+            result.note += ("; no candidate was no worse than the reference on f_RE and f_SoT over "
                             f"{select_seeds} seeds, so the paper's choice stands")
         else:
             Xc, Fc, ref = found
             result.params, result.objectives, result.rule = Xc, Fc, "compare"
-            result.chosen_run = next(r.index for r in runs if any(np.array_equal(Xc, x) for x in r.front_X))
-            result.note = (f"the least-f_RE front member no worse than the reference on f_RE and f_SoT over "
+            result.chosen_run = next((r.index for r in runs if r.archive_X is not None
+                                      and any(np.array_equal(Xc, x) for x in r.archive_X)), chosen)
+            result.note = (f"the least-f_RE evaluated parameter set no worse than the reference on f_RE and f_SoT over "
                            f"{select_seeds} shared seeds (reference {ref[0]:.4g} / {ref[1]:.4g}, chosen "
                            f"{Fc[0]:.4g} / {Fc[1]:.4g}); the paper's rule would have taken run {chosen + 1}'s "
                            "least-f_RE member")

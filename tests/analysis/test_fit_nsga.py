@@ -90,11 +90,12 @@ def test_select_compare_takes_a_front_member_no_worse_than_the_reference(synthet
         ref = mean_objectives(weak, data, seeds)["mean"]
         np.testing.assert_allclose(res.objectives, mine)  # the recorded F are those common-seed means
         assert mine[0] <= ref[0] and mine[1] <= ref[1]
-        # of the pooled front, nothing qualifying has a smaller f_RE
+        # nothing qualifying on the pooled fronts has a smaller f_RE (the archive may add better ones)
         X = np.unique(np.vstack([r.front_X for r in res.runs]), axis=0)
         F = np.array([mean_objectives(x, data, seeds)["mean"] for x in X])
         ok = (F[:, 0] <= ref[0]) & (F[:, 1] <= ref[1])
-        assert mine[0] == pytest.approx(F[ok, 0].min())
+        assert not ok.any() or mine[0] <= F[ok, 0].min() + 1e-12
+        assert any(np.array_equal(res.params, x) for r in res.runs for x in r.archive_X)
         # a front of diverging parameter sets beats nothing: the paper's choice stands
         wild = np.array([[0.1, 100.0, 5.0, 1.0, 0.8, 0.1]])
         bad = nsga.FitRun(0, wild, np.full((1, 3), 1e6), wild, np.full((1, 3), 1e6), 1, 0.0)
