@@ -63,26 +63,28 @@ def decision_times(horizon: int, history, truth, mapping, points: int, repeats: 
 
 
 def realtime_waits(trials: int, seed: int):
-    """waited_ms and planning_ms of every decision of a real-time SNMPC P = 4 session."""
+    """waited_ms, planning_ms and fallback flags of every decision of a real-time SNMPC P = 4
+    session."""
     from sessions.estimation import make_estimator
 
     config = resolve({"session.seed": seed, "session.curriculum": "snmpc", "glove.realtime": True,
                       "protocol.blocks": max(1, trials // 60) if trials % 60 == 0 else 1,
                       "protocol.trials_per_block": 60 if trials % 60 == 0 else trials,
                       "curriculum": {"settings": {"horizon": 4}}})
-    waited, planning = [], []
+    waited, planning, fallback = [], [], []
 
     def listen(kind, payload):
         if kind == "decision":
             waited.append(payload[3])
             planning.append(payload[2])
+            fallback.append(payload[1].fallback)
             if len(waited) % 60 == 0:
                 print(f"  {len(waited)} decisions, {np.mean(np.array(waited) < 1.0):.1%} waited < 1 ms",
                       flush=True)
 
     session = build_simulated(config, None, estimator=make_estimator(config), listeners=(listen,))
     session.runner.run()
-    return np.array(waited), np.array(planning)
+    return np.array(waited), np.array(planning), np.array(fallback)
 
 
 def main():
@@ -106,11 +108,14 @@ def main():
               f"{np.median(wall):7.1f} ms", flush=True)
     print(f"load average after: {os.getloadavg()[0]:.2f}")
     if args.realtime_trials:
-        waited, planning = realtime_waits(args.realtime_trials, args.seed)
+        waited, planning, fallback = realtime_waits(args.realtime_trials, args.seed)
         zero = np.mean(waited < 1.0)
-        print(f"real-time session, {len(waited)} decisions: {zero:.2%} waited < 1 ms; "
-              f"longest waits {np.sort(waited)[-5:].round(1)} ms; planning median "
-              f"{np.nanmedian(planning):.0f} ms, max {np.nanmax(planning):.0f} ms")
+        print(f"real-time session, {len(waited)} decisions: {zero:.2%} waited < 1 ms; planning "
+              f"median {np.nanmedian(planning):.0f} ms, max {np.nanmax(planning):.0f} ms; "
+              f"{int(fallback.sum())} fallback(s); load average {os.getloadavg()[0]:.2f}")
+        for k in np.flatnonzero(waited >= 1.0):
+            print(f"  trial {k + 1}: waited {waited[k]:.0f} ms (planning {planning[k]:.0f} ms"
+                  f"{', fallback' if fallback[k] else ''})")
 
 
 if __name__ == "__main__":
