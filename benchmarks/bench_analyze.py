@@ -10,7 +10,7 @@ already exist complete are reused. The particle filter runs for SNMPC only (it n
 belief); Figure 3a uses the simulated participant's true FME for every group (--fme true) so
 that the groups compare like with like. Decisions wait for the planner (no deadline
 fallbacks), as in ``study``. Prints the time to simulate and to analyse, and the report's key
-numbers; with --docs copies report.md and the two figures there.
+numbers; with --docs copies report.md, the two figures and the small tables there.
 """
 from __future__ import annotations
 
@@ -62,6 +62,8 @@ def main():
     ap.add_argument("--sessions", default="/tmp/cc_analyze_sessions")
     ap.add_argument("--out", default="/tmp/cc_analyze_report")
     ap.add_argument("--docs", help="copy report.md and the figures into this folder")
+    ap.add_argument("--count", choices=("session", "pair"), default="session",
+                    help="trials to a threshold as session trial numbers or the pair's own trials")
     args = ap.parse_args()
 
     from sessions.analysis.report import AnalysisOptions, run
@@ -87,7 +89,7 @@ def main():
         print(f"simulated in {wall:.0f} s wall on {args.workers} Dask workers; "
               + ", ".join(f"{c} {sum(v) / len(v):.0f} s per session" for c, v in per.items()))
     t0 = time.perf_counter()
-    result = run([s[4] for s in specs], args.out, AnalysisOptions(fme="true"))
+    result = run([s[4] for s in specs], args.out, AnalysisOptions(fme="true", count=args.count))
     print(f"analysed {len(specs)} sessions in {time.perf_counter() - t0:.1f} s; report {result.files['report']}")
     th = result.thresholds
     for thr, cell in th.groupby("threshold"):
@@ -103,7 +105,7 @@ def main():
     if args.docs:
         docs = Path(args.docs)
         docs.mkdir(parents=True, exist_ok=True)
-        for name in ("report.md", "figure3.png", "figure4.png"):
+        for name in ("report.md", "figure3.png", "figure4.png", "table1.csv", "ucm_totals.csv", "ucm_anova.csv"):
             shutil.copy(Path(args.out) / name, docs / name)
         print(f"copied the report and figures to {docs}")
 

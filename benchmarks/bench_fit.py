@@ -132,6 +132,10 @@ def main():
         m, sd = v["mean"], v["std"]
         print(f"{label:<15} on {len(seeds)} seeds: f_RE {m[0]:.4f} +- {sd[0]:.4f}, f_SoT {m[1]:.4f} +- {sd[1]:.4f}, "
               f"f_TE {m[2]:.2f} +- {sd[2]:.2f}")
+    diff = mine["all"] - ref["all"]  # paired: the same seeds
+    d_mean, d_se = diff.mean(axis=0), diff.std(axis=0, ddof=1) / np.sqrt(len(diff))
+    print("fit minus s01, paired over the seeds: " + ", ".join(
+        f"{k} {m:+.4f} +- {e:.4f} (SE)" for k, m, e in zip(("f_RE", "f_SoT", "f_TE"), d_mean, d_se)))
     print(f"front members (in-search estimates) at least as good as s01 on f_RE and f_SoT, per run: {beating}")
     no_worse = bool(mine["mean"][0] <= ref["mean"][0] and mine["mean"][1] <= ref["mean"][1])
     paper_no_worse = bool(paper["mean"][0] <= ref["mean"][0] and paper["mean"][1] <= ref["mean"][1])
@@ -148,7 +152,8 @@ def main():
             "note": result.note, "chosen_run": result.chosen_run, "seeds": seeds,
             "fit": {"mean": mine["mean"].tolist(), "std": mine["std"].tolist()},
             "paper": {"mean": paper["mean"].tolist(), "std": paper["std"].tolist()},
-            "paper_no_worse": paper_no_worse,
+            "paper_no_worse": paper_no_worse, "paired_diff_mean": d_mean.tolist(), "paired_diff_se": d_se.tolist(),
+            "fit_all": mine["all"].tolist(), "s01_all": ref["all"].tolist(),
             "s01": {"mean": ref["mean"].tolist(), "std": ref["std"].tolist()},
             "front_beating_s01": beating, "no_worse": no_worse,
             "fronts": [{"X": r.front_X.tolist(), "F": r.front_F.tolist()} for r in result.runs],

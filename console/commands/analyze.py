@@ -35,6 +35,8 @@ def add_parser(sub):
                    help="fewest trials of a target pair in a phase for the UCM (default 2)")
     p.add_argument("--smooth", type=int, default=10,
                    help="moving mean of each participant's SoT in Figure 3b, trials (default 10; 1 = raw)")
+    p.add_argument("--count", choices=("session", "pair"), default="session",
+                   help="trials to a threshold as session trial numbers (default) or as the pair's own trials")
     p.add_argument("--fme", choices=("auto", "estimated", "true"), default="auto",
                    help="FME of Figure 3a: the particle filter's estimate when the file has one, else the "
                         "simulated participant's truth (auto, default), or only one of them")
@@ -49,7 +51,8 @@ def run(args) -> int:
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out} is a file; give a folder")
     options = AnalysisOptions(thresholds=_floats(args.thresholds), window=args.window, grid=args.grid,
-                              min_trials=args.min_trials, smooth=args.smooth, fme=args.fme)
+                              min_trials=args.min_trials, smooth=args.smooth, fme=args.fme,
+                              count=args.count)
     result = run_analysis(args.files, out, options)
     groups = {}
     for p in result.participants:

@@ -35,7 +35,8 @@ class AnalysisOptions:
     ``grid``: points of normalised time in the UCM analysis (1001 = 0.1 % steps);
     ``min_trials``: fewest trials of a pair in a phase for the UCM; ``smooth``: trials in the
     moving mean of each participant's SoT before the Figure 3b curves (1 = raw); ``fme``: FME
-    of Figure 3a, "auto" (filter estimate, else truth), "estimated" or "true"."""
+    of Figure 3a, "auto" (filter estimate, else truth), "estimated" or "true"; ``count``: trials
+    to a threshold as session trial numbers ("session") or the pair's own trials ("pair")."""
 
     thresholds: tuple = stats.THRESHOLDS
     window: int = stats.WINDOW
@@ -43,6 +44,7 @@ class AnalysisOptions:
     min_trials: int = ucm.MIN_TRIALS
     smooth: int = 10
     fme: str = "auto"
+    count: str = "session"
 
 
 @dataclass
@@ -103,7 +105,7 @@ def analyze(participants: list[Participant], options: AnalysisOptions | None = N
     fme_rows = [{"participant": p.name, "group": p.group, "trial": k + 1, "fme": v}
                 for p in participants if p.fme is not None for k, v in enumerate(p.fme)]
     fme_curves = stats.curves(pd.DataFrame(fme_rows), "fme") if fme_rows else pd.DataFrame()
-    th = stats.threshold_frame(frame, options.thresholds, options.window)
+    th = stats.threshold_frame(frame, options.thresholds, options.window, options.count)
     groups = frame["group"].unique()
     table1 = stats.table1(frame, th) if len(groups) > 1 else []
     if len(groups) < 2:
@@ -181,11 +183,26 @@ def figure3(result: AnalysisResult, path: Path, options: AnalysisOptions):
                 ax.errorbar(xpos, mean, yerr=[[mean - lo], [hi - mean]], color="k", lw=1, capsize=2)
             ax.scatter(xpos + rng.uniform(-width / 4, width / 4, len(vals)), vals, s=6, color=colors[g])
     ax.set_xticks(range(th["threshold"].nunique()), [f"{t:g}" for t in sorted(th["threshold"].unique())])
-    ax.set(title="(c) trials to SoT thresholds", xlabel="SoT threshold", ylabel="trial number")
+    ax.set(title="(c) trials to SoT thresholds", xlabel="SoT threshold",
+           ylabel="session trial" if options.count == "session" else "trials of the pair")
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+def _fraction_limits(frame, floor: bool = False) -> tuple[float, float]:
+    """y-limits for fractions: the data's range with a margin, inside [0, 1] (from 0 for bars)."""
+    if frame is None or not len(frame):
+        return 0.0, 1.0
+    cols = [c for c in ("mean", "ci_lo", "ci_hi") if c in frame]
+    v = frame[cols].to_numpy(dtype=float)
+    v = v[np.isfinite(v)]
+    if not len(v):
+        return 0.0, 1.0
+    lo, hi = float(v.min()), float(v.max())
+    pad = max(0.02, 0.1 * (hi - lo))
+    return (0.0 if floor and lo > 0.5 * hi else max(0.0, lo - pad)), min(1.0, hi + pad)
 
 
 def figure4(result: AnalysisResult, path: Path):
@@ -207,7 +224,7 @@ def figure4(result: AnalysisResult, path: Path):
             ax.text(0.5, 0.5, f"no trials in phase {phase}", ha="center", transform=ax.transAxes)
         blocks = "1-3" if phase == 1 else "4-6"
         ax.set(title=f"({'ab'[phase - 1]}) phase {phase} (blocks {blocks})", xlabel="normalised time (%)",
-               ylabel="V_UCM / (V_UCM + V_ORT)", ylim=(0, 1))
+               ylabel="V_UCM / (V_UCM + V_ORT)", ylim=_fraction_limits(result.ucm_curves))
     ax = axes[2]
     totals = result.ucm_totals
     if len(totals):
@@ -226,17 +243,21 @@ def figure4(result: AnalysisResult, path: Path):
         ax.set_xticks([0, 1], ["phase 1", "phase 2"])
         ax.set_xlim(-0.5, 1.5)
         ax.legend(fontsize=8)
-    ax.set(title="(c) total fraction of V_UCM", ylabel="mean V_UCM fraction", ylim=(0, 1))
+    ax.set(title="(c) total fraction of V_UCM", ylabel="mean V_UCM fraction",
+           ylim=_fraction_limits(result.ucm_totals.rename(columns={"total_fraction": "mean"}), floor=True))
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
 
 
 # -- report -------------------------------------------------------------------------------------
-def _fmt_p(p):
+def _fmt_p(p, name: str = "") -> str:
+    """A p-value as the paper prints it; with ``name`` as "p = 0.0123" / "p < 0.0001"."""
     if p is None or not np.isfinite(p):
-        return "n/a"
-    return "<0.0001" if p < 1e-4 else f"{p:.4f}"
+        return f"{name} n/a".strip()
+    if p < 1e-4:
+        return f"{name} < 0.0001" if name else "< 0.0001"
+    return f"{name} = {p:.4f}" if name else f"{p:.4f}"
 
 
 def _md_table(header, rows):
@@ -262,8 +283,9 @@ def report_markdown(result: AnalysisResult, options: AnalysisOptions, files: dic
     out += ["## Task performance (Figure 3)", "", f"![Figure 3]({files['figure3'].name})", "",
             "(a) FME per trial (the particle filter's estimate, or the simulated participant's truth); "
             f"(b) SoT per trial, moving mean of {options.smooth} trials per participant, group mean with "
-            "95 % t interval; (c) session trial at which each participant's mean SoT over the last "
-            f"{options.window} trials of a target pair first falls below the threshold.", ""]
+            "95 % t interval; (c) " + ("session trial" if options.count == "session" else "number of the pair's own trials")
+            + f" at which each participant's mean SoT over the last {options.window} trials of a target "
+            "pair first falls below the threshold.", ""]
     th = result.thresholds
     rows = []
     for thr, cell in th.groupby("threshold"):
@@ -284,7 +306,7 @@ def report_markdown(result: AnalysisResult, options: AnalysisOptions, files: dic
             for c in pairs:
                 r = cells.get(c)
                 row.append("n/a" if r is None else
-                           f"{r['estimate']:+.4g}, p = {_fmt_p(r['p'])} (Bonferroni {_fmt_p(r['p_bonferroni'])})")
+                           f"{r['estimate']:+.4g}, {_fmt_p(r['p'], 'p')} (Bonferroni {_fmt_p(r['p_bonferroni'], 'p')})")
             rows.append(row)
         out += ["Linear mixed models, REML, random intercept per participant (the paper's Table 1): "
                 "estimate of mean(A) - mean(B), two-tailed p and Bonferroni-adjusted p over the row's "

@@ -11,10 +11,11 @@ Choices (the paper is terse here):
   (3 for three groups; the paper's "two comparisons" were the two SNMPC contrasts).
 - SoT values: ``sot ~ C(group) + trial`` with a random intercept per participant, REML; trial
   is the 1-based session trial number, so the group contrasts are adjusted for the common trend.
-- Trials to a threshold: for each participant and ordered target pair, the 1-based session
-  trial number of the first trial of that pair at which the mean SoT of that pair's last
-  ``window`` trials (default 3) is below the threshold; pairs that never get there are left
-  out (and counted). Model ``trials ~ C(group)`` with a random intercept per participant
+- Trials to a threshold: for each participant and ordered target pair, the first trial of that
+  pair at which the mean SoT of that pair's last ``window`` trials (default 3) is below the
+  threshold, counted as its 1-based session trial number (``count="session"``, default) or as
+  the number of trials of that pair so far (``count="pair"``); pairs that never get there are
+  left out (and counted). Model ``trials ~ C(group)`` with a random intercept per participant
   (repeated over target pairs), REML.
 - 95 % intervals of the mean curves: Student t over participants (statsmodels DescrStatsW).
 """
@@ -89,16 +90,22 @@ def trials_to_threshold(trial_numbers: np.ndarray, sot: np.ndarray, threshold: f
     return float(np.asarray(trial_numbers)[below[0] + window - 1]) if len(below) else math.nan
 
 
-def threshold_frame(frame, thresholds=THRESHOLDS, window: int = WINDOW):
-    """One row per participant x ordered target pair x threshold: trials to reach it (NaN: never)."""
+COUNTS = ("session", "pair")
+
+
+def threshold_frame(frame, thresholds=THRESHOLDS, window: int = WINDOW, count: str = "session"):
+    """One row per participant x ordered target pair x threshold: trials to reach it (NaN: never),
+    as session trial numbers (``count="session"``) or the pair's own trials (``"pair"``)."""
     import pandas as pd
 
+    if count not in COUNTS:
+        raise ValueError(f"count must be one of {COUNTS}")
     rows = []
     for (part, group, pair), cell in frame.sort_values("trial").groupby(["participant", "group", "pair"]):
+        numbers = cell["trial"].to_numpy() if count == "session" else np.arange(1, len(cell) + 1)
         for th in thresholds:
             rows.append({"participant": part, "group": group, "pair": pair, "threshold": th,
-                         "trials": trials_to_threshold(cell["trial"].to_numpy(), cell["sot"].to_numpy(),
-                                                       th, window)})
+                         "trials": trials_to_threshold(numbers, cell["sot"].to_numpy(), th, window)})
     return pd.DataFrame(rows)
 
 

@@ -82,3 +82,13 @@ def test_bonferroni_multiplies_by_the_number_of_contrasts():
     for r in out:
         assert r["p_bonferroni"] == pytest.approx(min(1.0, 3 * r["p"]))
     assert out[0]["estimate"] < 0  # SNMPC is lower
+
+
+def test_trials_to_threshold_can_count_the_pairs_own_trials():
+    frame = pd.DataFrame({"participant": ["a"] * 5, "group": ["random"] * 5, "trial": [1, 5, 9, 20, 30],
+                          "pair": ["2->0", "0->2", "2->0", "0->2", "2->0"], "sot": [0.5, 0.4, 0.3, 0.1, 0.1]})
+    th = stats.threshold_frame(frame, thresholds=(0.2,), window=1, count="pair")
+    got = {r.pair: r.trials for r in th.itertuples()}
+    assert got == {"2->0": 3.0, "0->2": 2.0}  # 3rd trial of 2->0 (session trial 30), 2nd of 0->2 (trial 20)
+    session = stats.threshold_frame(frame, thresholds=(0.2,), window=1)
+    assert {r.pair: r.trials for r in session.itertuples()} == {"2->0": 30.0, "0->2": 20.0}
