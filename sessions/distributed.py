@@ -96,13 +96,13 @@ class DaskExecutor:
     kind = "dask"
 
     def __init__(self, scheduler: str | None = None, workers: int = 0, progress: bool = False,
-                 processes: bool = True, what: str = "running on Dask"):
+                 processes: bool = True, what: str = "running on Dask", timeout: str = "20s"):
         distributed = require("distributed", "cluster", what)
         self.progress = progress
         self._cluster = None
         try:
             if scheduler:
-                self.client = distributed.Client(scheduler, timeout="20s")
+                self.client = distributed.Client(scheduler, timeout=timeout)
             else:
                 n = workers or os.cpu_count() or 1
                 self._cluster = distributed.LocalCluster(

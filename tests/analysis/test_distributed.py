@@ -76,3 +76,11 @@ def test_dask_options_without_the_cluster_extra_are_one_line(monkeypatch, tmp_pa
                  "--out", str(tmp_path / "s"), "--quiet"]) == 2
     assert capsys.readouterr().err.strip() == (
         "curriculum-console: error: study on Dask needs the cluster extra: pip install curriculum-console[cluster]")
+
+
+def test_an_unreachable_scheduler_is_one_clear_error():
+    pytest.importorskip("distributed", reason="the cluster extra (dask[distributed]) is not installed")
+    from sessions.distributed import DaskExecutor, DistributedError
+
+    with pytest.raises(DistributedError, match="cannot connect to the scheduler at tcp://127.0.0.1:1"):
+        DaskExecutor(scheduler="tcp://127.0.0.1:1", timeout="1s")
