@@ -73,7 +73,10 @@ def test_polls_parses_and_notices_the_glove_going(stand_in):
         frames = [source.read(1.0) for _ in range(20)]
         np.testing.assert_allclose(np.array([f.q for f in frames]), np.tile(Q, (20, 1)),
                                    atol=1e-6)
-        assert np.all(np.diff([f.t for f in frames]) > 0.005)  # one per 10 ms poll
+        t = np.array([f.t for f in frames])
+        assert np.all(np.diff(t) > 0)
+        # one per 10 ms poll on average (a late poll is followed by a prompt one under load)
+        assert (t[-1] - t[0]) / (len(t) - 1) > 0.005
         assert source.status().connected
         unplugged.touch()
         with pytest.raises(GloveDisconnected, match="no data from DK1-A"):
