@@ -313,7 +313,7 @@ def select_no_worse(runs: list[FitRun], data: FitData, settings: FitSettings, ex
 
 
 def fit(data: FitData, settings: FitSettings, executor, on_generation=None, rule: str = "paper",
-        reference=None, select_seeds: int = 5) -> FitResult:
+        reference=None, select_seeds: int = 5, reference_name: str = "the reference") -> FitResult:
     """``settings.runs`` NSGA-II runs one after another (each spreads its evaluations over the
     executor) and the selection.
 
@@ -334,15 +334,15 @@ def fit(data: FitData, settings: FitSettings, executor, on_generation=None, rule
     if rule == "compare":
         found = select_no_worse(runs, data, settings, executor, reference, select_seeds)
         if found is None:
-            result.note += ("; no candidate was no worse than the reference on f_RE and f_SoT over "
+            result.note += (f"; no candidate was no worse than {reference_name} on f_RE and f_SoT over "
                             f"{select_seeds} seeds, so the paper's choice stands")
         else:
             Xc, Fc, ref = found
             result.params, result.objectives, result.rule = Xc, Fc, "compare"
             result.chosen_run = next((r.index for r in runs if r.archive_X is not None
                                       and any(np.array_equal(Xc, x) for x in r.archive_X)), chosen)
-            result.note = (f"the least-f_RE evaluated parameter set no worse than the reference on f_RE and f_SoT over "
-                           f"{select_seeds} shared seeds (reference {ref[0]:.4g} / {ref[1]:.4g}, chosen "
+            result.note = (f"the least-f_RE evaluated parameter set no worse than {reference_name} on f_RE and f_SoT "
+                           f"over {select_seeds} shared seeds ({reference_name} {ref[0]:.4g} / {ref[1]:.4g}, chosen "
                            f"{Fc[0]:.4g} / {Fc[1]:.4g}); the paper's rule would have taken run {chosen + 1}'s "
                            "least-f_RE member")
     return result

@@ -119,7 +119,8 @@ def fit_files(paths, out, settings: nsga.FitSettings, *, verify: int = 10, sched
             ref = [getattr(compare.params, k) for k in NAMES] if compare is not None else None
             try:
                 result = nsga.fit(data, settings, ex, on_generation=(lambda g: bar.update(1)) if bar else None,
-                                  rule=rule, reference=ref, select_seeds=select_seeds)
+                                  rule=rule, reference=ref, select_seeds=select_seeds,
+                                  reference_name=compare.name if compare is not None else "the reference")
             finally:
                 if bar is not None:
                     bar.close()
