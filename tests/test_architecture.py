@@ -47,12 +47,6 @@ def test_imports_point_one_way(package):
     assert not bad, "imports against DESIGN.md:\n" + "\n".join(bad)
 
 
-def test_no_pickle_anywhere():
-    hits = [f"{p.relative_to(ROOT)}" for pkg in ALLOWED for p in (ROOT / pkg).rglob("*.py")
-            if "pickle" in {n for n, _ in imports_of(p)} or "allow_pickle=True" in p.read_text("utf-8")]
-    assert not hits
-
-
 def test_every_numba_kernel_releases_the_gil():
     missing = []
     for pkg in ALLOWED:

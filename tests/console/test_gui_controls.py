@@ -141,21 +141,8 @@ def test_going_back_to_the_setup_before_starting_discards_the_calibrated_session
     assert not out.exists() and not window.prepared
 
 
-TWO_BLOCKS = """\
-[protocol]
-blocks = 2
-trials_per_block = 400
-familiarization_s = 0.5
-
-[calibration]
-hold_s = 0.6
-
-[glove]
-realtime = false
-
-[estimator]
-enabled = false
-"""
+TWO_BLOCKS = LONG_SESSION.replace("blocks = 1\ntrials_per_block = 2000", "blocks = 2\ntrials_per_block = 400")
+assert TWO_BLOCKS != LONG_SESSION
 
 
 def test_skip_to_next_block_ends_the_block_and_training_goes_on(qtbot, window, tmp_path):
