@@ -103,3 +103,10 @@ def answer_next_question(button):
             QTimer.singleShot(10, click)
 
     QTimer.singleShot(0, click)
+
+
+def trials_shown(panel) -> int:
+    """Trials drawn in the session panel's RE plot (0 before its first redraw, when pyqtgraph
+    holds no data at all)."""
+    k = panel.plots.re_points.getData()[0]
+    return 0 if k is None else len(k)

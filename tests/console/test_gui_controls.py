@@ -9,7 +9,7 @@ from PySide6.QtWidgets import QMessageBox, QWizard
 from sessions import config as cfg
 from sessions.session_file import read_session
 from sessions.simulate import build_simulated
-from tests.console.conftest import answer_next_question, calibrate_all, set_up
+from tests.console.conftest import answer_next_question, calibrate_all, set_up, trials_shown
 
 LONG_SESSION = """\
 [protocol]
@@ -48,12 +48,8 @@ def start_from_gui(qtbot, window, tmp_path, toml: str, name: str, pseudonym: str
 def running(qtbot, window, tmp_path):
     """A long session (random curriculum, no estimator) calibrated and started from the GUI."""
     panel, out = start_from_gui(qtbot, window, tmp_path, LONG_SESSION, "long", "P050")
-    qtbot.waitUntil(lambda: len(panel.plots.series.k) >= 2, timeout=30000)
+    qtbot.waitUntil(lambda: trials_shown(panel) >= 2, timeout=30000)
     return panel, out
-
-
-def trials_shown(panel) -> int:
-    return len(panel.plots.re_points.getData()[0])
 
 
 def test_pause_holds_the_session_resume_continues_abort_keeps_the_file(qtbot, window, running):

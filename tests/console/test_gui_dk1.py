@@ -10,7 +10,7 @@ from PySide6.QtWidgets import QWizard
 
 from sessions.resources import load_postures
 from sessions.session_file import read_session
-from tests.console.conftest import click_next, record_page, set_up
+from tests.console.conftest import click_next, record_page, set_up, trials_shown
 
 pytest.importorskip("serial")
 from hardware.dk1.fake import FakeDK1  # noqa: E402
@@ -82,7 +82,7 @@ def test_a_session_with_a_dk1_from_calibration_to_file(qtbot, window, tmp_path):
     assert data.rows("trials") == 2 and data.rows("truth") == 0
     labels = data.tables["calibration"]["labels"]
     assert sorted(set(labels)) == POSTURES and len(labels) >= 6 * 20
-    assert len(panel.plots.re_points.getData()[0]) == 2
+    assert trials_shown(panel) == 2
     assert panel.plots.series.true_fme == []  # no truth with a real glove
 
 
