@@ -114,6 +114,17 @@ def systematic_indices(weights, u, out):
 
 
 @njit(cache=True, nogil=True)
+def _counts(w_hat, wi, i):
+    """Whether particle ``i`` (weight ``wi``) enters the statistics: positive weight, finite W_hat."""
+    if not (wi > 0.0):
+        return False
+    for a in range(8):
+        if not np.isfinite(w_hat[i, a // 4, a % 4]):
+            return False
+    return True
+
+
+@njit(cache=True, nogil=True)
 def _weighted_w_stats(w_hat, weights, mean, std):
     """Weighted mean and SD of each of the 8 W_hat entries over finite particles.
     Returns False when no particle with positive weight is finite."""
@@ -124,13 +135,7 @@ def _weighted_w_stats(w_hat, weights, mean, std):
         std[a] = 0.0
     for i in range(n):
         wi = weights[i]
-        if not (wi > 0.0):
-            continue
-        ok = True
-        for a in range(8):
-            if not np.isfinite(w_hat[i, a // 4, a % 4]):
-                ok = False
-        if not ok:
+        if not _counts(w_hat, wi, i):
             continue
         total += wi
         for a in range(8):
@@ -141,13 +146,7 @@ def _weighted_w_stats(w_hat, weights, mean, std):
         mean[a] /= total
     for i in range(n):
         wi = weights[i]
-        if not (wi > 0.0):
-            continue
-        ok = True
-        for a in range(8):
-            if not np.isfinite(w_hat[i, a // 4, a % 4]):
-                ok = False
-        if not ok:
+        if not _counts(w_hat, wi, i):
             continue
         for a in range(8):
             dv = w_hat[i, a // 4, a % 4] - mean[a]
