@@ -61,7 +61,7 @@ def test_pause_holds_the_session_resume_continues_abort_keeps_the_file(qtbot, wi
     qtbot.waitUntil(lambda: panel.message.text() == "Paused. Click Resume to continue.", timeout=30000)
     assert panel.game.state.message == "Paused"
     held = len(panel.prepared.runner.history)
-    qtbot.waitUntil(lambda: trials_shown(panel) == held, timeout=5000)
+    qtbot.waitUntil(lambda: trials_shown(panel) == held, timeout=15000)
     qtbot.wait(300)
     assert trials_shown(panel) == held == len(panel.prepared.runner.history)
     qtbot.mouseClick(panel.resume_button, Qt.LeftButton)

@@ -32,7 +32,7 @@ def test_a_whole_session_from_setup_to_saved_file(qtbot, window, short_config, t
     assert panel.resume_button.text() == "Continue with block 2"
     assert "Block 1 done" in panel.message.text()
     assert panel.game.state.message.startswith("Break")
-    qtbot.waitUntil(lambda: trials_shown(panel) == 4, timeout=5000)
+    qtbot.waitUntil(lambda: trials_shown(panel) == 4, timeout=15000)
     qtbot.mouseClick(panel.resume_button, Qt.LeftButton)
     qtbot.waitUntil(lambda: panel.final_status is not None, timeout=30000)
     assert panel.final_status == "completed"

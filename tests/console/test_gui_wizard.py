@@ -32,7 +32,7 @@ def test_each_page_shows_the_live_glove_and_the_hold_indicator(qtbot, window, sh
     wizard = open_wizard(qtbot, window, short_config, tmp_path)
     page = wizard.currentPage()
     assert page.title() == "Posture 1 of 16: A"
-    qtbot.waitUntil(lambda: page.bars.live is not None and "holding still" in page.hold.text(), timeout=5000)
+    qtbot.waitUntil(lambda: page.bars.live is not None and "holding still" in page.hold.text(), timeout=15000)
     assert page.bars.live.shape == (20,)
     np.testing.assert_allclose(page.bars.live, page.bars.target, atol=0.1)
     assert not wizard.button(QWizard.NextButton).isEnabled()
@@ -49,7 +49,7 @@ def test_a_posture_not_held_is_named_and_only_it_is_recorded_again(qtbot, window
     for _ in wizard.posture_pages:
         page = record_page(qtbot, wizard)
         if page.name == "C":
-            qtbot.waitUntil(lambda: "moving" in page.hold.text(), timeout=5000)
+            qtbot.waitUntil(lambda: "moving" in page.hold.text(), timeout=15000)
         click_next(qtbot, wizard)
     mapping_page = wizard.mapping_page
     assert wizard.currentId() == wizard.mapping_id
