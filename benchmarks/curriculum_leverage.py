@@ -14,15 +14,20 @@ noise and the joint-space kernel.
 2. *Oracle planners* (``--runs``): trials to FME ``--threshold`` for the random curriculum and
    for greedy tree searches (tau = 0) on the true state, with the stage cost on the paper's
    ``||W_tilde||_2`` ("w") and on the FME itself ("fme"), horizon 1 and 2, M = 16 (P = 1) or
-   8 (P = 2) samples. Each run is one seed, the same seeds for every planner.
+   8 (P >= 2) samples. Each run is one seed, the same seeds for every planner.
 
-    python benchmarks/curriculum_leverage.py [--runs 40] [--trials 420]
+``--set name=value,...`` replaces parameters of the preset (names of
+:class:`core.model.HMLParams`), e.g. the paper's fitted values.
+
+    python benchmarks/curriculum_leverage.py [--runs 40] [--trials 420] [--planners random,w P=1]
+        [--set eta=0.6348,k_P=11.34] [--no-leverage]
 
 About 6 minutes on 2 cores with the defaults.
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 from concurrent.futures import ThreadPoolExecutor
 
@@ -30,7 +35,7 @@ import numpy as np
 
 from core.curriculum import admissible
 from core.game import TARGETS
-from core.model import DT, fme_synergy
+from core.model import DT, HMLParams, fme_synergy
 from core.planning import N_BRANCH, propagate, q_values, re_index, softmin, tree_costs
 from core.rollout import synergy_trial
 from sessions.config import resolve
@@ -39,19 +44,34 @@ from sessions.simulate import build_simulated
 
 MAX_STEPS = 3001  #: a simulated trial ends after 30 s whatever happens (it never does here)
 PLAN_STEPS = 1001  #: the planner's rollout limit, the plugin's default of 10 s
-PLANNERS = {"random": None, "w P=1": ("w", 1, 16), "w P=2": ("w", 2, 8),
+#: planner name -> (skill norm, horizon P, samples M); None = the random curriculum
+PLANNERS = {"random": None, "w P=1": ("w", 1, 16), "w P=2": ("w", 2, 8), "w P=3": ("w", 3, 8),
             "fme P=1": ("fme", 1, 16), "fme P=2": ("fme", 2, 8)}
 
 
-def default_learner():
-    """(params, W, D, ||C||_2, W_hat(0)) of the ``default`` preset on its synthetic calibration."""
+def default_learner(overrides: dict[str, float]):
+    """(params, W, D, ||C||_2, W_hat(0)) of the ``default`` preset on its synthetic calibration,
+    with the parameters in ``overrides`` replaced."""
     config = resolve({"protocol.blocks": 1, "protocol.trials_per_block": 1, "estimator.enabled": False})
     session = build_simulated(config, None)
     session.runner.run()
     mapping = session.runner.mapping
     preset = load_preset("default")
     W, D = np.asarray(mapping.W, float), np.asarray(mapping.D, float)
-    return preset.params.as_array(), W, D, fme_synergy(W, D), preset.w_hat0
+    params = dataclasses.replace(preset.params, **overrides)
+    return params.as_array(), W, D, fme_synergy(W, D), preset.w_hat0
+
+
+def parse_overrides(text: str) -> dict[str, float]:
+    """``"eta=0.63,k_P=11"`` -> {"eta": 0.63, "k_P": 11.0}; names checked against HMLParams."""
+    names = {f.name for f in dataclasses.fields(HMLParams)}
+    out = {}
+    for item in filter(None, text.split(",")):
+        name, _, value = item.partition("=")
+        if name.strip() not in names:
+            raise SystemExit(f"--set: unknown parameter {name!r}; choose from {sorted(names)}")
+        out[name.strip()] = float(value)
+    return out
 
 
 def leverage(learner, samples: int, seed: int = 3):
@@ -110,14 +130,25 @@ def main():
     ap.add_argument("--threshold", type=float, default=0.2)
     ap.add_argument("--leverage-samples", type=int, default=3000)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--planners", default=",".join(PLANNERS), help=f"from {', '.join(PLANNERS)}")
+    ap.add_argument("--set", default="", help="parameter overrides, e.g. eta=0.6348,k_P=11.34")
+    ap.add_argument("--no-leverage", action="store_true", help="skip part 1")
     args = ap.parse_args()
-    learner = default_learner()
-    print("1. mean FME drop over one trial per candidate target (oracle state, x 1e-3 ± SE)")
-    leverage(learner, args.leverage_samples)
+    unknown = set(args.planners.split(",")) - set(PLANNERS)
+    if unknown:
+        raise SystemExit(f"--planners: unknown {sorted(unknown)}; choose from {', '.join(PLANNERS)}")
+    overrides = parse_overrides(args.set)
+    learner = default_learner(overrides)
+    print(f"default preset{' with ' + args.set if overrides else ''}")
+    if not args.no_leverage:
+        print("1. mean FME drop over one trial per candidate target (oracle state, x 1e-3 ± SE)")
+        leverage(learner, args.leverage_samples)
     print(f"2. trials to FME {args.threshold} with the true state known, {args.runs} seeds "
           f"(never reached counts as {args.trials + 1})")
-    base = None
-    for name, planner in PLANNERS.items():
+    names = args.planners.split(",")
+    base = None  # mean of the first planner named, the reference of the others
+    for name in names:
+        planner = PLANNERS[name]
         start = time.perf_counter()
         with ThreadPoolExecutor(args.workers) as pool:
             t = np.array(list(pool.map(lambda s: trials_to_threshold(learner, planner, s, args.trials,
@@ -125,7 +156,7 @@ def main():
                                        range(1, args.runs + 1))))
         base = t.mean() if base is None else base
         print(f"  {name:8s} mean {t.mean():6.1f} ± {1.96 * t.std(ddof=1) / np.sqrt(len(t)):5.1f} "
-              f"(95 % CI), median {np.median(t):5.0f}; {1 - t.mean() / base:+.1%} fewer than random "
+              f"(95 % CI), median {np.median(t):5.0f}; {1 - t.mean() / base:+.1%} fewer than {names[0]} "
               f"({time.perf_counter() - start:.0f} s)", flush=True)
 
 
