@@ -112,20 +112,22 @@ def test_restore_catches_up_on_trials_after_a_lagging_checkpoint(session_file):
 
 
 def test_an_interrupted_session_resumes_with_the_filter_state(tmp_path):
-    cfg = config(**{"session.seed": 8})
+    # long enough that the filter, which lags behind the virtual clock in its worker, reports
+    # trial 2 while the session still runs (with 6 trials a fast machine could finish first)
+    cfg = config(**{"session.seed": 8, "protocol.trials_per_block": 20})
     old = tmp_path / "old.h5"
     session = build_simulated(cfg, old, estimator=make_estimator(cfg),
                               listeners=(lambda kind, p: kind == "estimate" and p[0] == 2 and session.runner.abort(),))
     assert session.runner.run() == "aborted"
     before = read_session(old)
     done = int(before.fixed["estimator/trials_done"])
-    assert 3 <= done < 6
+    assert 3 <= done < 40
     resumed = resume_session(old, tmp_path / "new.h5", estimator=make_estimator(cfg))
     assert resumed.runner.run() == "completed"
     d = read_session(tmp_path / "new.h5")
-    assert d.fixed["estimator/trials_done"] == 6
+    assert d.fixed["estimator/trials_done"] == 40
     trials = d.tables["estimates"]["trial"]
-    assert trials[-1] == 5 and len(set(trials)) == len(trials)
+    assert trials[-1] == 39 and len(set(trials)) == len(trials)
 
 
 def test_nan_samples_become_a_message_for_the_event_log(session_file):
