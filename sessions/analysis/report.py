@@ -136,6 +136,17 @@ def _band(ax, x, cell, color, label):
         ax.fill_between(x, cell["ci_lo"], cell["ci_hi"], color=color, alpha=0.2, lw=0)
 
 
+def _bar_ci(ax, k, i, n_groups, width, vals, color, label, alpha, capsize) -> float:
+    """Bar ``i`` of ``n_groups`` in the cluster at x = ``k``: the mean of ``vals`` with its 95 %
+    interval as an error bar (none when it is undefined). Returns the bar's x position."""
+    xpos = k + (i - (n_groups - 1) / 2) * width
+    mean, lo, hi = stats.mean_ci(vals)
+    ax.bar(xpos, mean, width * 0.9, color=color, alpha=alpha, label=label)
+    if np.isfinite(lo):
+        ax.errorbar(xpos, mean, yerr=[[mean - lo], [hi - mean]], color="k", lw=1, capsize=capsize)
+    return xpos
+
+
 def figure3(result: AnalysisResult, path: Path, options: AnalysisOptions):
     """(a) FME per trial, (b) SoT per trial (moving mean of ``smooth`` trials per participant),
     (c) trials to the SoT thresholds: group means with 95 % intervals and every participant x pair."""
@@ -176,11 +187,7 @@ def figure3(result: AnalysisResult, path: Path, options: AnalysisOptions):
             vals = th[(th["threshold"] == thr) & (th["group"] == g)]["trials"].dropna().to_numpy()
             if not len(vals):
                 continue
-            xpos = k + (i - (len(groups) - 1) / 2) * width
-            mean, lo, hi = stats.mean_ci(vals)
-            ax.bar(xpos, mean, width * 0.9, color=colors[g], alpha=0.5, label=g if k == 0 else None)
-            if np.isfinite(lo):
-                ax.errorbar(xpos, mean, yerr=[[mean - lo], [hi - mean]], color="k", lw=1, capsize=2)
+            xpos = _bar_ci(ax, k, i, len(groups), width, vals, colors[g], g if k == 0 else None, 0.5, 2)
             ax.scatter(xpos + rng.uniform(-width / 4, width / 4, len(vals)), vals, s=6, color=colors[g])
     ax.set_xticks(range(th["threshold"].nunique()), [f"{t:g}" for t in sorted(th["threshold"].unique())])
     ax.set(title="(c) trials to SoT thresholds", xlabel="SoT threshold",
@@ -235,11 +242,7 @@ def figure4(result: AnalysisResult, path: Path):
                 vals = totals[(totals["phase"] == phase) & (totals["group"] == g)]["total_fraction"].to_numpy()
                 if not len(vals):
                     continue
-                xpos = k + (i - (len(groups) - 1) / 2) * width
-                mean, lo, hi = stats.mean_ci(vals)
-                ax.bar(xpos, mean, width * 0.9, color=colors[g], alpha=0.6, label=g if k == 0 else None)
-                if np.isfinite(lo):
-                    ax.errorbar(xpos, mean, yerr=[[mean - lo], [hi - mean]], color="k", lw=1, capsize=3)
+                _bar_ci(ax, k, i, len(groups), width, vals, colors[g], g if k == 0 else None, 0.6, 3)
         ax.set_xticks([0, 1], ["phase 1", "phase 2"])
         ax.set_xlim(-0.5, 1.5)
         ax.legend(fontsize=8)
