@@ -41,6 +41,7 @@ from core.rollout import synergy_trial
 from sessions.config import resolve
 from sessions.resources import load_preset
 from sessions.simulate import build_simulated
+from sessions.study import mean_ci
 
 MAX_STEPS = 3001  #: a simulated trial ends after 30 s whatever happens (it never does here)
 PLAN_STEPS = 1001  #: the planner's rollout limit, the plugin's default of 10 s
@@ -154,9 +155,10 @@ def main():
             t = np.array(list(pool.map(lambda s: trials_to_threshold(learner, planner, s, args.trials,
                                                                      args.threshold),
                                        range(1, args.runs + 1))))
-        base = t.mean() if base is None else base
-        print(f"  {name:8s} mean {t.mean():6.1f} ± {1.96 * t.std(ddof=1) / np.sqrt(len(t)):5.1f} "
-              f"(95 % CI), median {np.median(t):5.0f}; {1 - t.mean() / base:+.1%} fewer than {names[0]} "
+        mean, half = mean_ci(t)
+        base = mean if base is None else base
+        print(f"  {name:8s} mean {mean:6.1f} ± {half:5.1f} "
+              f"(95 % CI), median {np.median(t):5.0f}; {1 - mean / base:+.1%} fewer than {names[0]} "
               f"({time.perf_counter() - start:.0f} s)", flush=True)
 
 
