@@ -106,7 +106,8 @@ def main():
         docs = Path(args.docs)
         docs.mkdir(parents=True, exist_ok=True)
         for name in ("report.md", "figure3.png", "figure4.png", "table1.csv", "ucm_totals.csv", "ucm_anova.csv"):
-            shutil.copy(Path(args.out) / name, docs / name)
+            if (Path(args.out) / name).exists():  # too few sessions per group write no ANOVA
+                shutil.copy(Path(args.out) / name, docs / name)
         print(f"copied the report and figures to {docs}")
 
 

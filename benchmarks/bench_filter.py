@@ -33,15 +33,18 @@ def inputs(n, samples):
     return p, W, D, z_obs, xs, steps, target, w0, tune
 
 
-def time_numba(n, samples, repeat=3):
+def time_numba(n, samples, repeat=3, clock=time.perf_counter):
+    """Samples per second of the numba filter (best of ``repeat`` runs), timed with ``clock``
+    (wall time by default; ``time.thread_time`` counts only this thread's CPU, which a shared
+    machine does not inflate)."""
     p, W, D, z_obs, xs, steps, target, w0, tune = inputs(n, samples)
     best = np.inf
     for _ in range(repeat):
         w, lw = w0.copy(), np.zeros(n)
         s, d, z = (np.zeros((n, 4)) for _ in range(3))
-        t0 = time.perf_counter()
+        t0 = clock()
         filter_trial(p, W, D, 0.003, z_obs, xs, steps, target, w, lw, s, d, z, np.uint64(1), *tune)
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, clock() - t0)
     return samples / best
 
 

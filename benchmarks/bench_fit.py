@@ -121,7 +121,7 @@ def main():
         paper = evaluate_on_seeds(ex, data, result.paper_params, seeds, settings.a, settings.w_hat0, settings.carry_x)
         mine = (evaluate_on_seeds(ex, data, result.params, seeds, settings.a, settings.w_hat0, settings.carry_x)
                 if result.rule == "compare" else paper)
-        ref = evaluate_on_seeds(ex, data, s01, seeds, 10.0, s01_preset.w_hat0.tolist(), settings.carry_x)
+        ref = evaluate_on_seeds(ex, data, s01, seeds, 10.0, s01_preset.w_hat0(data.W).tolist(), settings.carry_x)
         verify_wall = time.perf_counter() - t
     s01_est = ref["mean"]
     beating = [int(np.sum((r.front_F[:, 0] <= s01_est[0]) & (r.front_F[:, 1] <= s01_est[1]))) for r in result.runs]

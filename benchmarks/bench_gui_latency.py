@@ -1,20 +1,26 @@
 """GUI event-loop latency while a real-time simulated session runs (issue #6).
 
 The real console (``MainWindow``) runs a session with the simulated participant paced at
-100 Hz, SNMPC planning (P = 4, its default 24 Monte Carlo samples) and the particle filter
+100 Hz, SNMPC planning (P = 4, its default 16 Monte Carlo samples) and the particle filter
 (its default N = 1000), calibrated through the wizard like an experimenter would, only faster.
 Meanwhile a 1 ms precise QTimer ticks on the GUI thread; the latency of one tick is how much
 later than 1 ms after the previous one it fires (the time an input event would wait). The
 figures are reported per phase: calibration (wizard with live glove display) and training
 (game at 60 Hz, plots per trial, planner and filter working in their threads).
 
-    QT_QPA_PLATFORM=offscreen python benchmarks/bench_gui_latency.py [--seconds 60]
+Repaint gaps (issue 14): every paint event of the game view (the experimenter's copy, which the
+same 60 Hz poll drives as the participant's window) is time-stamped; the longest gap between
+two repaints in training is the figure (target <= 33 ms: never two frames lost). ``--json``
+writes the figures to a file (used by ``python -m benchmarks``).
 
-Target: 99th percentile under 50 ms in training.
+    QT_QPA_PLATFORM=offscreen python benchmarks/bench_gui_latency.py [--seconds 60] [--json OUT]
+
+Targets: event-loop lateness 99th percentile under 50 ms in training; repaint gap <= 33 ms.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import tempfile
 import time
@@ -47,9 +53,10 @@ realtime = true
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=60.0, help="seconds of training measured")
+    parser.add_argument("--json", type=Path, help="also write the figures to this JSON file")
     args = parser.parse_args(argv)
 
-    from PySide6.QtCore import Qt, QTimer
+    from PySide6.QtCore import QEvent, QObject, Qt, QTimer
 
     from console.gui.app import make_app
     from console.gui.main_window import MainWindow
@@ -74,6 +81,19 @@ def main(argv=None) -> int:
     probe.setInterval(1)
     probe.timeout.connect(tick)
     probe.start()
+
+    paints: list[float] = []
+
+    class PaintClock(QObject):
+        """Time-stamps the game view's paint events during training."""
+
+        def eventFilter(self, obj, event):  # noqa: N802 - Qt API
+            if event.type() == QEvent.Paint and state["phase"] == "training":
+                paints.append(time.perf_counter())
+            return False
+
+    clock = PaintClock()
+    window.panel.game.installEventFilter(clock)
 
     def drive():
         """The experimenter: set up, click through the wizard, start, stop after the time."""
@@ -125,9 +145,19 @@ def main(argv=None) -> int:
     if planning:
         print(f"  SNMPC planning per decision: median {np.median(planning):.0f} ms, "
               f"max {np.max(planning):.0f} ms over {len(planning)} decisions")
+    gaps = np.diff(paints) * 1e3 if len(paints) > 1 else np.array([np.nan])
+    print(f"  game view repaints in training: {len(paints)}, gap p50 = {np.median(gaps):.1f} ms, "
+          f"p99 = {np.percentile(gaps, 99):.1f} ms, longest = {np.max(gaps):.1f} ms "
+          f"(target <= 33 ms: {'met' if np.max(gaps) <= 33.0 else 'NOT met'})")
     train = np.array(samples["training"])
     ok = len(train) and np.percentile(train, 99) < 50.0
     print("  target (training p99 < 50 ms):", "met" if ok else "NOT met")
+    if args.json:
+        args.json.write_text(json.dumps({
+            "trials": len(runner.history), "repaints": len(paints),
+            "repaint_gap_max_ms": float(np.max(gaps)), "repaint_gap_p99_ms": float(np.percentile(gaps, 99)),
+            "loop_lateness_p99_ms": float(np.percentile(train, 99)) if len(train) else None,
+            "planning_ms_median": float(np.median(planning)) if planning else None}))
     return 0 if ok else 1
 
 

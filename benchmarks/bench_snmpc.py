@@ -26,6 +26,7 @@ import numpy as np
 from core.curriculum import Belief, PlanContext
 from plugins.snmpc import SNMPCCurriculum
 from sessions.config import resolve
+from sessions.events import DecisionMade, TrialFinished
 from sessions.simulate import build_simulated
 
 
@@ -33,8 +34,7 @@ def random_session(trials: int, seed: int):
     """History, true W_hat after each trial and the mapping of one random-curriculum session."""
     config = resolve({"session.seed": seed, "protocol.blocks": 1, "protocol.trials_per_block": trials})
     truth = []
-    session = build_simulated(config, None, listeners=(
-        lambda kind, p: truth.append(session.participant.truth()[0]) if kind == "trial" else None,))
+    session = build_simulated(config, None, subscribers=((TrialFinished, lambda e: truth.append(e.true_w_hat)),))
     session.runner.run()
     return session.runner.history, np.array(truth), session.runner.mapping
 
@@ -73,16 +73,16 @@ def realtime_waits(trials: int, seed: int):
                       "curriculum": {"settings": {"horizon": 4}}})
     waited, planning, fallback = [], [], []
 
-    def listen(kind, payload):
-        if kind == "decision":
-            waited.append(payload[3])
-            planning.append(payload[2])
-            fallback.append(payload[1].fallback)
-            if len(waited) % 60 == 0:
-                print(f"  {len(waited)} decisions, {np.mean(np.array(waited) < 1.0):.1%} waited < 1 ms",
-                      flush=True)
+    def listen(event):
+        waited.append(event.waited_ms)
+        planning.append(event.planning_ms)
+        fallback.append(event.decision.fallback)
+        if len(waited) % 60 == 0:
+            print(f"  {len(waited)} decisions, {np.mean(np.array(waited) < 1.0):.1%} waited < 1 ms",
+                  flush=True)
 
-    session = build_simulated(config, None, estimator=make_estimator(config), listeners=(listen,))
+    session = build_simulated(config, None, estimator=make_estimator(config),
+                              subscribers=((DecisionMade, listen),))
     session.runner.run()
     return np.array(waited), np.array(planning), np.array(fallback)
 

@@ -3,18 +3,19 @@
 Studies (``--which``, comma-separated):
 
 - ``default``: the ``default`` participant on the synthetic ASL calibration; random, heuristic
-  and SNMPC with P = 3, 4, 6 (the issue: SNMPC P = 4 reaches FME 0.2 in >= 15 % fewer trials
-  than random, the heuristic is not slower than random);
+  and SNMPC with P = 3, 4, 6 (issue 10: SNMPC P = 4 reaches FME 0.2 in >= 25 % fewer trials
+  than random; the same as ``curriculum-console study --horizons 3,4,6``);
 - ``s01``: the same grid for ``kamboj2024-s01`` on the real calibration (C and Phi of the public
   participant, ``--data``);
 - ``mismatch``: the participant from ``default``, the filter and the planner from
   ``kamboj2024-s01`` (model A-B of the paper), P = 2, 4, 6;
 - ``tau``: SNMPC P = 4 with tau = 0, 0.03, 0.2, 1, with and without the model mismatch.
 
-Each study writes ``runs.csv``, ``summary.csv`` and ``fme.png`` under ``--out/<study>`` and
-copies the plot to ``docs/study_<study>.png``; the summary table is printed as Markdown.
+Each study writes ``runs.csv``, ``summary.csv`` and ``fme.png`` under ``--out/<study>``
+(default ``curriculum-study`` in the current folder); ``--docs`` also copies the plot to the
+repository's ``docs/study_<study>.png``. The summary table is printed as Markdown.
 
-    python benchmarks/curriculum_study.py --which default,s01 --runs 10 [--horizons 3,4,6]
+    python benchmarks/curriculum_study.py --which default,s01 --runs 10 [--horizons 3,4,6] [--docs]
 
 A full ``default`` study (50 sessions of 480 trials, the particle filter in every SNMPC
 session) takes a few hours on 2 cores, most of it SNMPC with P = 6.
@@ -78,13 +79,15 @@ def main():
     ap.add_argument("--threshold", type=float, default=0.2)
     ap.add_argument("--workers", type=int, default=0)
     ap.add_argument("--data", type=Path, default=DATA, help="the public .mat data (study s01)")
-    ap.add_argument("--out", type=Path, default=Path("/tmp/curriculum-study"))
+    ap.add_argument("--out", type=Path, default=Path("curriculum-study"))
+    ap.add_argument("--docs", action="store_true", help="copy each plot to docs/study_<study>.png")
     args = ap.parse_args()
     for name, specs in grids(args).items():
         print(f"== study '{name}': {len(specs)} sessions of {args.trials} trials", flush=True)
         results = run_study(specs, workers=args.workers)
         paths, rows = write_outputs(results, args.out / name, args.threshold, title=f"study '{name}'")
-        shutil.copy(paths["plot"], ROOT / "docs" / f"study_{name}.png")
+        if args.docs:
+            shutil.copy(paths["plot"], ROOT / "docs" / f"study_{name}.png")
         print(markdown(rows, args.threshold))
         random = next((r for r in rows if r["group"] == "random"), None)
         if random is not None:
@@ -92,7 +95,8 @@ def main():
                 if r["group"] != "random":
                     gain = 1 - r["trials_to_threshold_mean"] / random["trials_to_threshold_mean"]
                     print(f"  {r['group']}: {gain:+.1%} fewer trials than random")
-        print(f"wrote {paths['runs']}, {paths['summary']}, docs/study_{name}.png", flush=True)
+        print(f"wrote {', '.join(str(p) for p in paths.values())}"
+              + (f", docs/study_{name}.png" if args.docs else ""), flush=True)
 
 
 if __name__ == "__main__":

@@ -9,14 +9,13 @@
 Each session is a full `SessionRunner` run (filter in its worker thread, as in `simulate`).
 
     python benchmarks/filter_accuracy.py [--seeds 5] [--trials 480] [--particles 1000]
-                                         [--trial-drift 0.003] [--presets] [--out docs/filter_accuracy.png]
+                                         [--trial-drift 0.003] [--presets] [--out filter_accuracy.png]
 """
 from __future__ import annotations
 
 import argparse
 import time
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 
@@ -25,6 +24,7 @@ from core.model import HMLParams
 from sessions.config import resolve
 from sessions.estimation import ParticleFilterEstimator
 from sessions.resources import load_preset, preset_names
+from sessions.events import TrialFinished
 from sessions.simulate import build_simulated
 
 
@@ -42,14 +42,8 @@ def run_session(model: str, seed: int, trials: int, filter_preset, settings: Fil
                       "protocol.blocks": max(1, trials // 60), "protocol.trials_per_block": min(60, trials)})
     est = ParticleFilterEstimator(filter_preset, settings)
     truth = []
-    holder = {}
-
-    def on_trial(kind, payload):
-        if kind == "trial":
-            truth.append(holder["p"].truth()[1])
-
-    session = build_simulated(config, None, estimator=est, listeners=(on_trial,))
-    holder["p"] = session.participant
+    session = build_simulated(config, None, estimator=est,
+                              subscribers=((TrialFinished, lambda e: truth.append(e.true_fme)),))
     t0 = time.perf_counter()
     session.runner.run()
     wall = time.perf_counter() - t0
@@ -69,7 +63,7 @@ def main():
     ap.add_argument("--particles", type=int, default=FilterSettings().n_particles)
     ap.add_argument("--trial-drift", type=float, default=FilterSettings().trial_drift)
     ap.add_argument("--presets", action="store_true", help="also part 2 (the kamboj2024 presets)")
-    ap.add_argument("--out", default=str(Path(__file__).resolve().parents[1] / "docs" / "filter_accuracy.png"))
+    ap.add_argument("--out", default="filter_accuracy.png", help="figure (default: in the current folder)")
     args = ap.parse_args()
 
     default = load_preset("default")

@@ -10,7 +10,7 @@ quantisation, 0.005 rad, plus slack for the model's misfit). No ground truth exi
 data: the script prints the estimate per block beside the reach error, a model-free measure.
 
     python benchmarks/replay_real_data.py [--data ../shared/data/kamboj2024_subject01.mat]
-        [--model kamboj2024-s01] [--particles 2000] [--sigma-rad 0.01] [--out docs/replay_real_data.png]
+        [--model kamboj2024-s01] [--particles 2000] [--sigma-rad 0.01] [--out replay_real_data.png]
 """
 from __future__ import annotations
 
@@ -19,10 +19,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-import scipy.io
 
 from core.filter import FilterSettings, ParticleFilter
 from core.game import reach_error
+from hardware.public_mat import read_public_mat
 from sessions.resources import load_preset
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -30,14 +30,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def load(path):
     """The file's mapping and its trials in order: (C, Phi, [(t, q (T x n), x (T x 2), target)])."""
-    d = scipy.io.loadmat(path, squeeze_me=True, struct_as_record=False)["data_save"]
-    trials = []
-    for b in range(d.data_all.shape[0]):
-        for j in range(d.data_all.shape[1]):
-            tr = d.data_all[b, j]
-            trials.append((np.asarray(tr.time, float), np.asarray(tr.q, float).T,
-                           np.asarray(tr.x, float).T, np.asarray(tr.endPt, float)))
-    return np.asarray(d.C, float), np.asarray(d.Phi, float), trials
+    d = read_public_mat(path)
+    return d.C, d.phi, [(t.t, t.q, t.x, t.target) for t in d.trials]
 
 
 def main():
@@ -47,14 +41,14 @@ def main():
     ap.add_argument("--particles", type=int, default=2000)
     ap.add_argument("--sigma-rad", type=float, default=0.01)
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--out", default=str(ROOT / "docs" / "replay_real_data.png"))
+    ap.add_argument("--out", default="replay_real_data.png", help="figure (default: in the current folder)")
     args = ap.parse_args()
 
     C, phi, trials = load(args.data)
     W = C @ np.linalg.pinv(phi)
     preset = load_preset(args.model)
-    settings = FilterSettings(n_particles=args.particles, sigma_rad=args.sigma_rad)
-    pf = ParticleFilter(preset.params, preset.w_hat0, phi, W, C, settings, seed=args.seed)
+    settings = FilterSettings(n_particles=args.particles, sigma_rad=args.sigma_rad, prior="preset")
+    pf = ParticleFilter(preset.params, preset.w_hat0(W), phi, W, C, settings, seed=args.seed)
     floor = np.linalg.norm(C - W @ phi, 2) / np.linalg.norm(C, 2)
     t0 = time.perf_counter()
     ests = [pf.update(k, *tr) for k, tr in enumerate(trials)]

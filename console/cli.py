@@ -8,12 +8,17 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import logging
 import sys
 
+from console.log_file import setup_logging
 from core.errors import ConsoleError
 
+log = logging.getLogger("console.cli")
+
 #: Subcommand modules, in the order ``--help`` lists them.
-COMMANDS = ["simulate", "study", "inspect", "filters", "fake_dk1", "analyze", "fit"]
+COMMANDS = ["simulate", "study", "leverage", "inspect", "recover", "filters", "fake_dk1", "analyze", "fit",
+            "export", "report", "doctor"]
 
 
 def _load_commands():
@@ -40,17 +45,31 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    setup_logging()
+    log.info("curriculum-console %s", " ".join(sys.argv[1:] if argv is None else argv))
+    from sessions.kernel_cache import clear_stale_kernels
+
+    if clear_stale_kernels():  # before any kernel runs: sources changed since they were compiled
+        log.info("numba kernels recompile: their sources changed")
     try:
         if args.command is None:
+            from console.desktop import preflight
+
+            preflight()  # before Qt: a missing system library is one line naming its package
             from console.gui.app import run_gui
             return run_gui()
         return int(args.run(args) or 0)
     except ConsoleError as exc:
+        log.warning("error: %s", exc)
         print(f"curriculum-console: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
+        log.info("interrupted")
         print("curriculum-console: interrupted", file=sys.stderr)
         return 130
+    except Exception:
+        log.exception("unexpected error (a bug)")
+        raise
 
 
 if __name__ == "__main__":

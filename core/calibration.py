@@ -76,6 +76,11 @@ def _posture_groups(samples, labels):
     return order, {name: samples[labels == name] for name in order}
 
 
+def hold_rms(samples: np.ndarray) -> float:
+    """How still a posture was held: RMS (rad) of its samples (T, n) around their median."""
+    return float(np.sqrt(np.mean((samples - np.median(samples, axis=0)) ** 2)))
+
+
 def _check_postures(order, groups, settings):
     bad = [n for n in order if not np.all(np.isfinite(groups[n]))]
     if bad:
@@ -87,12 +92,7 @@ def _check_postures(order, groups, settings):
         raise CalibrationError(
             f"too few samples for {', '.join(few)} (need {settings.min_samples} each); "
             "hold these postures longer", tuple(few))
-    shaky = []
-    for n in order:
-        g = groups[n]
-        rms = np.sqrt(np.mean((g - np.median(g, axis=0)) ** 2))
-        if rms > settings.hold_tol_rad:
-            shaky.append(n)
+    shaky = [n for n in order if hold_rms(groups[n]) > settings.hold_tol_rad]
     if shaky:
         raise CalibrationError(
             f"posture {', '.join(shaky)} was not held still (joint RMS above "

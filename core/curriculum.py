@@ -55,10 +55,13 @@ class PlanContext:
 
 @dataclass(frozen=True)
 class Belief:
-    """A weighted particle cloud over W_hat: ``w_hat`` (N x 2 x 4), ``weights`` (N, sum 1)."""
+    """A weighted particle cloud over W_hat: ``w_hat`` (N x 2 x 4), ``weights`` (N, sum 1);
+    from a co-adapted filter also each particle's HML parameters ``params`` (N x 8, packed as
+    :meth:`core.model.HMLParams.as_array`), to be sampled jointly with its W_hat."""
 
     w_hat: np.ndarray
     weights: np.ndarray
+    params: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -92,10 +95,15 @@ class Curriculum(ABC):
     ``settings`` is the plugin's table from the session configuration (already TOML-parsed);
     a plugin validates it in ``__init__`` and raises :class:`core.errors.ConfigError` naming the
     key. ``uses_belief`` tells the runner whether the plugin needs the estimator's belief.
+    ``plan_ahead`` False asks the runner to plan a trial only once the trial before has ended
+    (the paper's mode) instead of while it runs. ``fallback`` names the registered curriculum
+    that decides when this one is late or fails ("random" by default).
     """
 
     name = "curriculum"
     uses_belief = False
+    plan_ahead = True
+    fallback = "random"
 
     def __init__(self, settings: dict | None = None):
         self.settings = dict(settings or {})

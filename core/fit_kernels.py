@@ -15,6 +15,7 @@ import numpy as np
 from numba import njit
 
 from core.model import DT, ETA, MU, SIGMA_U, synergy_step
+from core.random import normal, seed_state
 from core.rollout import synergy_noise
 
 #: |x| beyond this many game units (or a non-finite value) ends a rollout as diverged
@@ -52,7 +53,8 @@ def fixed_trial(p, W, D, x, w_hat, target, seed, n_samples, xs_out, L):
     synergies; when it is zero no extra noise is drawn. Returns False when the state diverged
     (the rest of ``xs_out`` is then undefined).
     """
-    np.random.seed(seed)
+    state = np.empty(4, dtype=np.uint64)
+    seed_state(seed, state)
     d = np.zeros(4)
     s = np.zeros(4)
     sq_d = np.sqrt(D)
@@ -71,11 +73,11 @@ def fixed_trial(p, W, D, x, w_hat, target, seed, n_samples, xs_out, L):
             return False
         if k == n_samples - 1:
             break
-        synergy_noise(sq_d, nu_u, nu_q)
+        synergy_noise(state, sq_d, nu_u, nu_q)
         synergy_step(p, W, D, x, w_hat, d, s, target, nu_u, nu_q)
         if residual:
-            z0 = np.random.standard_normal()
-            z1 = np.random.standard_normal()
+            z0 = normal(state)
+            z1 = normal(state)
             x[0] += dt * v0
             x[1] += dt * v1
             n0 = amp * L[0, 0] * z0

@@ -17,9 +17,16 @@ from numba import njit
 WINDOW = 5.0  #: window side in game units
 TARGETS = np.array([[0.5, 4.5], [2.5, 0.5], [2.5, 2.5], [4.5, 4.5]])  #: square centres
 HALF_SQUARE = 0.5  #: half the side of a target square (game units)
-CAPTURE_SAMPLES = 15  #: consecutive samples that must be inside and steady
+CAPTURE_SAMPLES = 15  #: consecutive samples that must be inside and steady (at the DK1's 100 Hz)
+CAPTURE_WINDOW_S = 0.15  #: the same window in seconds, for a glove at another rate
 CAPTURE_VARIANCE = 0.0025  #: units^2, threshold on the windowed variance
 TIMEOUT_S = 2.0  #: seconds until the square turns red; RE is taken at the latest then
+
+
+def capture_samples(rate_hz: float) -> int:
+    """Samples in the capture window for a glove at ``rate_hz`` (Hz): the paper's 15 samples at
+    100 Hz are 0.15 s; at least 2, so that a variance exists."""
+    return max(2, round(CAPTURE_WINDOW_S * rate_hz))
 
 
 @njit(cache=True, nogil=True)

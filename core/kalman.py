@@ -18,7 +18,7 @@ import numpy as np
 from numba import njit
 
 from core.errors import EstimatorError
-from core.model import A, DT, ETA, GAMMA, K_P, MU, SIGMA_Q, SIGMA_U, HMLParams, synergy_step
+from core.model import A, DT, ETA, GAMMA, K_P, MU, HMLParams, synergy_step
 
 N_STATE = 20
 W_SLICE = slice(0, 8)

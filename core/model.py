@@ -35,6 +35,18 @@ GAMMA, ETA, MU, K_P, SIGMA_U, SIGMA_Q, A, DT = range(8)
 W_HAT_0_KAMBOJ = 1e-4 * np.array([[0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
 
 
+def misaligned_w_hat(W, rotation_deg: float, scale: float = 1.0) -> np.ndarray:
+    """A misaligned internal model ``scale * R(theta) @ W`` (2 x 4), R the counter-clockwise
+    rotation of the cursor plane by ``rotation_deg`` degrees (the visuomotor-rotation paradigm).
+
+    Its weight error is ``(I - s R) W``; for s = 1 every singular value of ``I - R`` is
+    ``2 sin(theta / 2)``, so the FME starts at exactly that (1 at 60 degrees, sqrt 2 at 90).
+    """
+    theta = np.deg2rad(rotation_deg)
+    R = np.array([[np.cos(theta), -np.sin(theta)], [np.sin(theta), np.cos(theta)]])
+    return scale * R @ np.asarray(W, dtype=float)
+
+
 @dataclass(frozen=True)
 class HMLParams:
     """Parameters of the HML model.
@@ -157,7 +169,7 @@ def joint_step(p, C, phi, W, x, w_hat, dq, u, q, x_des, xi_u, xi_q):
             w_hat[r, i] += dt * dW[r, i]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def synergy_step(p, W, D, x, w_hat, d, s, x_des, nu_u, nu_q):
     """Advance the 4-D synergy state one Euler-Maruyama step in place.
 

@@ -23,7 +23,8 @@ Sharing a seed across sibling branches is a convention, not a variance reduction
 noise moves the learner differently towards different targets, and we measured no smaller
 spread of the Q differences than with independent seeds (tests/plugins/test_planning.py).
 
-Everything here is deterministic for given seeds, whichever thread runs it.
+Everything here is deterministic for given seeds, whichever thread runs it: each rollout draws
+its noise from its own :mod:`core.random` generator seeded with its seed.
 """
 from __future__ import annotations
 

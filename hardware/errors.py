@@ -34,3 +34,7 @@ class ReplayError(GloveError):
 
 class SGConnectUnavailable(GloveError):
     """The vendor library libsgconnect is not installed or does not offer what we call."""
+
+
+class MatDataError(ConsoleError):
+    """A ``.mat`` file is not the public Kamboj et al. participant data, or is damaged."""

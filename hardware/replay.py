@@ -12,6 +12,10 @@ Three kinds of recording, told apart by their first bytes:
   data, so a mapping calibrated on a replay sees the padded joint as constant;
 - **one of our HDF5 session files**: ``/stream/t`` (s) and ``/stream/q`` (rad), read with
   h5py; a file cut off by a crash is read up to its shorter column;
+- **an XDF recording** (``.xdf``, LabRecorder's format, read with pyxdf; extra ``lsl``): the
+  stream named ``stream``, or else the only stream with ``N_JOINTS`` channels, played with its
+  recorded time stamps; it must have 20 numeric channels (rad) at a nominal 100 Hz, checked as
+  for a live LSL glove (:func:`hardware.lsl_source.check_stream`);
 - **a raw DK1 byte recording** (``.dk1raw``, :mod:`hardware.dk1.recording`): the bytes
   received from the glove go through the framer and a frame parser (``parser=``, default the
   shipped unverified one), each frame stamped with its chunk's recorded time. This is how a
@@ -29,11 +33,12 @@ from pathlib import Path
 
 import numpy as np
 
-from core.errors import ConfigError
+from core.settings import setting_error
 from hardware.dk1.framer import SENSOR, Framer
 from hardware.dk1.parser import FrameParser, TextFrameParser
 from hardware.dk1.recording import FROM_GLOVE, MAGIC as RAW_MAGIC, read_raw_recording
-from hardware.errors import ParseError, ReplayError
+from hardware.errors import MatDataError, ParseError, ReplayError
+from hardware.public_mat import read_public_mat
 from hardware.source import N_JOINTS, GloveDisconnected, GloveFrame, GloveSource, GloveStatus
 from hardware.stream import DEFAULT_GAP_S, StreamMonitor
 
@@ -41,6 +46,7 @@ MAT_TRIAL_STEP_S = 0.01  #: s between one .mat trial's last sample and the next 
 MAT_JOINTS = 19  #: joints in the public .mat data
 _HDF5_MAGIC = b"\x89HDF\r\n\x1a\n"
 _MAT_MAGIC = b"MATLAB 5.0"
+_XDF_MAGIC = b"XDF:"
 
 
 class ReplayFinished(GloveDisconnected):
@@ -51,20 +57,15 @@ class ReplayFinished(GloveDisconnected):
 
 
 def _load_mat(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    from scipy.io import loadmat  # scipy.io is slow to import; only replays need it
-
     try:
-        data = loadmat(path, squeeze_me=True, struct_as_record=False)["data_save"]
-        trials = np.atleast_1d(data.data_all).ravel()  # row-major: block by block
-    except (KeyError, AttributeError, ValueError, NotImplementedError) as e:
-        raise ReplayError(f"{path} is a .mat file but not the Kamboj et al. data (no "
-                          f"data_save.data_all: {e})") from e
+        data = read_public_mat(path)
+    except MatDataError as e:
+        raise ReplayError(str(e)) from None
+    if data.n_joints != MAT_JOINTS:
+        raise ReplayError(f"{path}: {data.n_joints} joints, not the {MAT_JOINTS} of the Kamboj et al. data")
     times, angles, offset = [], [], 0.0
-    for trial in trials:
-        t = np.atleast_1d(np.asarray(trial.time, dtype=float))
-        q = np.asarray(trial.q, dtype=float).reshape(MAT_JOINTS, -1).T
-        if len(t) != len(q):
-            raise ReplayError(f"{path}: a trial has {len(t)} time stamps but {len(q)} samples")
+    for trial in data.trials:  # block by block
+        t, q = trial.t, trial.q
         if len(t) == 0:
             continue
         times.append(t - t[0] + offset)
@@ -82,9 +83,15 @@ def _load_session(path: Path) -> tuple[np.ndarray, np.ndarray]:
     import h5py
 
     try:
-        with h5py.File(path, "r", swmr=True, locking=False) as f:
+        # never in SWMR mode: SWMR readers retry damaged metadata for minutes
+        with h5py.File(path, "r", locking=False) as f:
             t = f["stream/t"][()]
             q = f["stream/q"][()]
+    except OSError as e:
+        if "already open for write" not in str(e):
+            raise ReplayError(f"{path} cannot be read as HDF5 ({e}); it may be damaged") from e
+        raise ReplayError(f"{path} was not closed (a killed or running session); run "
+                          f"`curriculum-console recover {path}` first, then replay it") from None
     except KeyError:
         raise ReplayError(f"{path} is HDF5 but has no /stream/t and /stream/q; replay a "
                           "session file of this console") from None
@@ -96,6 +103,47 @@ def _load_session(path: Path) -> tuple[np.ndarray, np.ndarray]:
     if q.ndim != 2 or q.shape[1] != N_JOINTS:
         raise ReplayError(f"{path}: /stream/q has shape {q.shape}, expected (n, {N_JOINTS})")
     return np.asarray(t[:n], dtype=float) - float(t[0]), np.asarray(q[:n], dtype=float)
+
+
+def _load_xdf(path: Path, stream: str | None) -> tuple[np.ndarray, np.ndarray]:
+    from core.errors import require
+    from hardware.lsl_source import check_stream
+
+    pyxdf = require("pyxdf", "lsl", "replay of an .xdf recording")
+    try:
+        streams, _ = pyxdf.load_xdf(str(path), dejitter_timestamps=False)
+    except Exception as e:  # noqa: BLE001 - pyxdf raises many kinds for a damaged file
+        raise ReplayError(f"{path} cannot be read as XDF ({type(e).__name__}: {e})") from None
+
+    def field(s, key, default=""):
+        value = s["info"].get(key, [default])
+        return value[0] if isinstance(value, list) and value else value
+
+    def describe(s):
+        return (f"{field(s, 'name')!r} ({field(s, 'channel_count')} channels, "
+                f"{float(field(s, 'nominal_srate', 0)):g} Hz)")
+
+    if stream is not None:
+        chosen = [s for s in streams if field(s, "name") == stream]
+        if not chosen:
+            raise ReplayError(f"{path} has no stream named {stream!r}; it holds "
+                              + (", ".join(describe(s) for s in streams) or "no streams"))
+    else:
+        chosen = [s for s in streams if int(field(s, "channel_count", 0)) == N_JOINTS]
+        if len(chosen) != 1:
+            what = "no stream" if not chosen else f"{len(chosen)} streams"
+            raise ReplayError(f"{path} holds {what} with {N_JOINTS} channels among "
+                              + (", ".join(describe(s) for s in streams) or "no streams")
+                              + "; name the joint-angle stream in [glove.replay] stream")
+    s = chosen[0]
+    name = field(s, "name")
+    check_stream(name, int(field(s, "channel_count", 0)), float(field(s, "nominal_srate", 0)),
+                 field(s, "channel_format") != "string")
+    t = np.asarray(s["time_stamps"], dtype=float)
+    q = np.asarray(s["time_series"], dtype=float).reshape(len(t), -1)
+    if len(t) == 0:
+        raise ReplayError(f"{path}: the stream {name!r} holds no samples")
+    return t - t[0], q
 
 
 def _load_raw(path: Path, parser: FrameParser) -> tuple[np.ndarray, np.ndarray, int, int]:
@@ -125,19 +173,30 @@ def _load_raw(path: Path, parser: FrameParser) -> tuple[np.ndarray, np.ndarray, 
 class ReplaySource(GloveSource):
     """A recording played as a glove (see the module docstring for the kinds and clocks).
 
-    ``path``: .mat, session .h5 or .dk1raw file. ``realtime``: pace frames by their time
-    stamps (else the virtual clock). ``speed``: real-time playback factor. ``loop``: start
+    ``path``: .mat, session .h5, .xdf or .dk1raw file; ``stream``: the XDF stream to play.
+    ``realtime``: pace frames by their time stamps (else the virtual clock). ``speed``: real-time playback factor. ``loop``: start
     over at the end instead of raising :class:`ReplayFinished`. ``parser``: for raw
     recordings. ``gap_s``: gap threshold of :meth:`status` in seconds of recording time.
     """
 
     name = "replay"
+    label = "Replay of a recording (.mat, session .h5, .xdf, .dk1raw)"
+    session_arguments = ("realtime",)
+    file_settings = ("path",)
+    file_filter = "Recordings (*.mat *.h5 *.xdf *.dk1raw)"
+    settings_help = {"path": "the recording to replay as the glove", "speed": "playback speed (1 = as recorded)",
+                     "loop": "start again at the end instead of ending the session",
+                     "stream": "the XDF stream to play (by name)"}
+
+    @classmethod
+    def from_session(cls, table, section, config, resources):
+        return cls.from_config(table, section, realtime=bool(config["glove.realtime"]))
 
     def __init__(self, path: str | Path, *, realtime: bool = False, speed: float = 1.0,
                  loop: bool = False, parser: FrameParser | None = None,
-                 gap_s: float = DEFAULT_GAP_S):
+                 gap_s: float = DEFAULT_GAP_S, stream: str | None = None):
         if not speed > 0:
-            raise ConfigError(f"glove.replay.speed: must be positive, got {speed}")
+            raise setting_error("glove.replay.speed", f"must be positive, got {speed!r}")
         self.path = Path(path)
         self.realtime = realtime
         self.virtual_clock = not realtime
@@ -157,13 +216,16 @@ class ReplaySource(GloveSource):
         elif head.startswith(_HDF5_MAGIC):
             self.kind = "session"
             self.times, self.angles = _load_session(self.path)
+        elif head.startswith(_XDF_MAGIC):
+            self.kind = "xdf"
+            self.times, self.angles = _load_xdf(self.path, stream)
         elif head == RAW_MAGIC:
             self.kind = "dk1raw"
             self.times, self.angles, self.parse_errors, self.framing_errors = _load_raw(
                 self.path, self.parser)
         else:
             raise ReplayError(f"{self.path} is none of: the public .mat data, a session file "
-                              "(.h5), a raw DK1 recording (.dk1raw)")
+                              "(.h5), an XDF recording (.xdf), a raw DK1 recording (.dk1raw)")
         steps = np.diff(self.times)
         self._pass_s = float(self.times[-1] + (np.median(steps) if len(steps) else 0.0))
         self._gap_s = gap_s

@@ -21,6 +21,7 @@ import time
 import numpy as np
 
 from core.calibration import Mapping
+from core.errors import ConfigError
 from core.game import WINDOW
 from core.model import fme, joint_step
 from core.presets import ModelPreset
@@ -34,6 +35,22 @@ class SimulatedParticipant(GloveSource):
     """A virtual participant; ``postures`` maps names to 20 joint angles (rad)."""
 
     name = "simulated"
+    label = "Simulated participant"
+    has_truth = True
+    session_arguments = ("preset", "postures", "seed", "realtime")
+    settings_help = {"tremor_rad": "SD of the hand's tremor while holding a posture (rad)"}
+
+    @classmethod
+    def from_session(cls, table, section, config, resources):
+        """The participant of preset ``session.model`` forming the configured postures."""
+        postures = resources.postures()
+        missing = [p for p in config["calibration.postures"] if p not in postures]
+        if missing:
+            raise ConfigError(f"config: 'calibration.postures' names {', '.join(missing)}, not in the "
+                              f"posture library (known: {', '.join(postures)})")
+        return cls.from_config(table, section, preset=resources.preset(config["session.model"]),
+                               postures=postures, seed=int(config["session.seed"]),
+                               realtime=bool(config["glove.realtime"]))
 
     def __init__(self, preset: ModelPreset, postures: dict[str, np.ndarray], seed: int,
                  realtime: bool = False, tremor_rad: float = 0.012):
@@ -45,13 +62,14 @@ class SimulatedParticipant(GloveSource):
         self.tremor_rad = tremor_rad
         self.p = preset.params.as_array()
         self.dt = preset.params.dt
+        self.rate_hz = 1.0 / self.dt
         first = next(iter(self.postures.values()))
         self.n_joints = len(first)
         self.q = first.copy()
         self.u = np.zeros(self.n_joints)
         self.dq = np.zeros(self.n_joints)
         self.x = np.zeros(2)
-        self.w_hat = np.array(preset.w_hat0, dtype=float)
+        self.w_hat: np.ndarray | None = None  #: W_hat(0) comes with the mapping (set_mapping)
         self.mapping: Mapping | None = None
         self.task = Task("idle")
         self.k = 0  # sample counter: t = k dt
@@ -68,9 +86,25 @@ class SimulatedParticipant(GloveSource):
     def start(self) -> None:
         self._wall0 = time.monotonic() - self.k * self.dt  # a restart continues the clock
 
+    def restore(self, seed_sequence: np.random.SeedSequence, w_hat: np.ndarray | None,
+                q: np.ndarray | None, t_last: float) -> None:
+        """Continue an interrupted session (before ``start``): a new random stream, the
+        learner's W_hat (2 x 4) and the hand's last joint angles q (rad) when the file has them,
+        and the clock just after ``t_last`` (s, the last recorded sample)."""
+        self.rng = np.random.default_rng(seed_sequence)
+        if w_hat is not None:
+            self.w_hat = np.array(w_hat, dtype=float)
+        if q is not None:
+            self.q = np.array(q, dtype=float)
+            self.k = int(round(t_last / self.dt)) + 1
+
     def set_mapping(self, mapping: Mapping) -> None:
+        """The calibrated mapping; the learner starts from the preset's W_hat(0) for its W
+        (unless a resumed session already restored W_hat)."""
         self.mapping = mapping
         self.x = mapping.cursor(self.q)
+        if self.w_hat is None:
+            self.w_hat = self.preset.w_hat0(mapping.W)
 
     def set_task(self, task: Task) -> None:
         previous = self.task

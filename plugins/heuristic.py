@@ -18,63 +18,22 @@ Settings (``[curriculum.settings]``):
   asked when the trial before has ended and sees its result, as in the paper; with true it
   chooses while that trial runs, from the trials before it.
 
-This module also holds :func:`read_settings`, the settings validation the packaged plugins share.
+Settings are declared in :data:`SPEC` and checked with :func:`core.settings.validate_table`.
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
 from core.curriculum import Curriculum, Decision, PlanContext, admissible
-from core.errors import ConfigError
-
-
-def read_settings(settings: dict, spec: dict, plugin: str) -> dict:
-    """Validate a plugin's settings table against ``spec`` and fill in the defaults.
-
-    ``spec`` maps each key to ``(default, kind, allowed)``: kind "int" with ``allowed = (lo,
-    hi)`` (hi None for no bound), "number" with ``(lo, hi)``, "bool", "str" (any string), or
-    "choice" with a tuple of strings. Raises :class:`ConfigError` naming ``curriculum.settings.<key>``.
-    """
-    unknown = sorted(set(settings) - set(spec))
-    if unknown:
-        raise ConfigError(f"curriculum.settings: the {plugin} curriculum has no setting "
-                          f"{', '.join(unknown)}; known settings: {', '.join(spec)}")
-    out = {}
-    for key, (default, kind, allowed) in spec.items():
-        value = settings.get(key, default)
-        where = f"curriculum.settings.{key}"
-        if kind in ("int", "number"):
-            lo, hi = allowed
-            is_int = isinstance(value, int) and not isinstance(value, bool)
-            ok = is_int if kind == "int" else (is_int or isinstance(value, float))
-            ok = ok and math.isfinite(value) and value >= lo and (hi is None or value <= hi)
-            if not ok:
-                what = "an integer" if kind == "int" else "a number"
-                bound = f"from {lo} to {hi}" if hi is not None else f">= {lo}"
-                raise ConfigError(f"{where} must be {what} {bound} for the {plugin} curriculum, "
-                                  f"got {value!r}")
-            value = int(value) if kind == "int" else float(value)
-        elif kind == "bool":
-            if not isinstance(value, bool):
-                raise ConfigError(f"{where} must be true or false, got {value!r}")
-        elif kind == "str":
-            if not isinstance(value, str):
-                raise ConfigError(f"{where} must be a string, got {value!r}")
-        elif kind == "choice":
-            if value not in allowed:
-                raise ConfigError(f"{where} must be one of {', '.join(map(repr, allowed))}, "
-                                  f"got {value!r}")
-        out[key] = value
-    return out
+from core.settings import Setting, validate_table
 
 
 SPEC = {
-    "window": (0, "int", (0, None)),
-    "re_weight": (1.0, "number", (0.0, None)),
-    "sot_weight": (10.0, "number", (0.0, None)),
-    "plan_ahead": (False, "bool", None),
+    "window": Setting("int", 0, lo=0, help="trials per pair averaged; 0 = all"),
+    "re_weight": Setting("number", 1.0, lo=0.0),
+    "sot_weight": Setting("number", 10.0, lo=0.0),
+    "plan_ahead": Setting("bool", False),
 }
 
 
@@ -89,7 +48,7 @@ class HeuristicCurriculum(Curriculum):
 
     def __init__(self, settings: dict | None = None):
         super().__init__(settings)
-        s = read_settings(self.settings, SPEC, self.name)
+        s = validate_table(self.settings, SPEC, "curriculum.settings.")
         self.window = s["window"]
         self.re_weight = s["re_weight"]
         self.sot_weight = s["sot_weight"]

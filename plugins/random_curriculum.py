@@ -3,7 +3,7 @@ control condition)."""
 from __future__ import annotations
 
 from core.curriculum import Curriculum, Decision, PlanContext, random_decision
-from core.errors import ConfigError
+from core.settings import validate_table
 
 
 class RandomCurriculum(Curriculum):
@@ -13,9 +13,7 @@ class RandomCurriculum(Curriculum):
 
     def __init__(self, settings: dict | None = None):
         super().__init__(settings)
-        if self.settings:
-            raise ConfigError(f"curriculum.settings: the random curriculum takes no settings, "
-                              f"got {', '.join(sorted(self.settings))}")
+        validate_table(self.settings, {}, "curriculum.settings.")  # it takes none
 
     def choose(self, context: PlanContext) -> Decision:
         return random_decision(context.current, context.seed)

@@ -12,7 +12,10 @@ random numbers across branches). The next target is drawn from ``softmin_tau(Q)`
 Where the samples come from:
 
 - with an estimator's belief (``context.belief``, a particle cloud over W_hat): ``samples``
-  particles drawn by systematic resampling with the particle weights;
+  particles drawn by systematic resampling with the particle weights; a co-adapted filter's
+  belief also carries each particle's HML parameters (``Belief.params``), and then every sample
+  is rolled out with the parameters of the particle its W_hat came from (parameters and W_hat
+  drawn jointly), unless the ``model`` setting names the planner's model;
 - without one (no estimator configured, or the filter not yet available): an open-loop belief
   the plugin keeps itself -- ``samples`` copies of the planner model's initial W_hat, each
   rolled by the model through the targets of every finished trial (seeded by the trial index,
@@ -52,26 +55,26 @@ from pathlib import Path
 import numpy as np
 
 from core.curriculum import Curriculum, Decision, PlanContext, admissible
-from core.errors import ConfigError, PluginError
+from core.errors import PluginError
 from core.game import TARGETS
 from core.model import DT, fme_synergy
 from core.planning import N_BRANCH, propagate, q_values, re_index, softmin, tree_costs
 from core.presets import ModelPreset, parse_preset
-from plugins.heuristic import read_settings
+from core.settings import Setting, setting_error, validate_table
 
 SPEC = {
-    "horizon": (4, "int", (1, 8)),
-    "samples": (16, "int", (1, 100_000)),
-    "tau": (0.2, "number", (0.0, None)),
-    "beta_W": (100.0, "number", (0.0, None)),
-    "beta_RE": (0.0, "number", (0.0, None)),
-    "beta_SoT": (0.0, "number", (0.0, None)),
-    "beta_P": (1.0, "number", (0.0, None)),
-    "skill_error": ("w", "choice", ("w", "fme")),
-    "model": ("", "str", None),
-    "rollout_max_s": (10.0, "number", (0.1, 600.0)),
-    "plan_ahead": (True, "bool", None),
-    "fallback": ("heuristic", "choice", ("heuristic", "random")),
+    "horizon": Setting("int", 4, 1, 8, help="P, trials planned ahead"),
+    "samples": Setting("int", 16, 1, 100_000, help="M, Monte Carlo samples per sequence"),
+    "tau": Setting("number", 0.2, lo=0.0, help="softmin temperature"),
+    "beta_W": Setting("number", 100.0, lo=0.0),
+    "beta_RE": Setting("number", 0.0, lo=0.0),
+    "beta_SoT": Setting("number", 0.0, lo=0.0),
+    "beta_P": Setting("number", 1.0, lo=0.0),
+    "skill_error": Setting("choice", "w", choices=("w", "fme")),
+    "model": Setting("str", "", help="planner's model preset; empty = the estimator's"),
+    "rollout_max_s": Setting("number", 10.0, 0.1, 600.0, help="s"),
+    "plan_ahead": Setting("bool", True),
+    "fallback": Setting("choice", "heuristic", choices=("heuristic", "random")),
 }
 DEFAULT_MODEL = "default"
 #: Key of the seed stream of the open-loop belief (independent of every decision seed).
@@ -82,7 +85,7 @@ def load_model(name: str) -> ModelPreset:
     """The planner's model: a packaged preset by name or a preset .toml path.
 
     Plugins cannot import the session layer, so this reads the packaged ``resources/models``
-    directly; ConfigError names ``curriculum.settings.model``.
+    directly; a SettingError names ``curriculum.settings.model``.
     """
     path = Path(name)
     try:
@@ -92,9 +95,9 @@ def load_model(name: str) -> ModelPreset:
             text = importlib_resources.files("resources").joinpath("models", f"{name}.toml").read_text("utf-8")
         data = tomllib.loads(text)
     except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise ConfigError(f"curriculum.settings.model: cannot read model preset '{name}' "
-                          f"({exc}); name a packaged preset (e.g. 'default', 'kamboj2024-s01') "
-                          "or a preset .toml file") from None
+        raise setting_error("curriculum.settings.model", f"cannot read model preset '{name}' ({exc}); "
+                            "name a packaged preset (e.g. 'default', 'kamboj2024-s01') or a "
+                            "preset .toml file") from None
     return parse_preset(data, f"curriculum.settings.model '{name}'")
 
 
@@ -106,7 +109,7 @@ class SNMPCCurriculum(Curriculum):
 
     def __init__(self, settings: dict | None = None):
         super().__init__(settings)
-        s = read_settings(self.settings, SPEC, self.name)
+        s = validate_table(self.settings, SPEC, "curriculum.settings.")
         self.horizon = s["horizon"]
         self.samples = s["samples"]
         self.tau = s["tau"]
@@ -129,9 +132,10 @@ class SNMPCCurriculum(Curriculum):
     def _max_steps(self, p) -> int:
         return int(np.ceil(self.rollout_max_s / p[DT])) + 1
 
-    def _from_belief(self, belief, rng) -> np.ndarray:
+    def _from_belief(self, belief, rng) -> tuple[np.ndarray, np.ndarray | None]:
         """``samples`` W_hat draws (M x 2 x 4) from a weighted particle cloud, systematic
-        resampling."""
+        resampling, and the same particles' HML parameters (M x 8) when the belief has them
+        (a co-adapted filter's) and no ``model`` setting overrides them, else None."""
         w_hat = np.asarray(belief.w_hat, dtype=float)
         weights = np.asarray(belief.weights, dtype=float)
         if (w_hat.ndim != 3 or w_hat.shape[1:] != (2, 4) or weights.shape != (len(w_hat),)
@@ -143,7 +147,14 @@ class SNMPCCurriculum(Curriculum):
         cdf = np.cumsum(weights / weights.sum())
         positions = (rng.random() + np.arange(self.samples)) / self.samples
         idx = np.minimum(np.searchsorted(cdf, positions, side="right"), len(w_hat) - 1)
-        return w_hat[idx].copy()
+        params = getattr(belief, "params", None)
+        if params is None or self.model_explicit:
+            return w_hat[idx].copy(), None
+        params = np.asarray(params, dtype=float)
+        if params.shape != (len(w_hat), 8) or not np.all(np.isfinite(params)) or np.any(params < 0):
+            raise PluginError("the estimator's parameter cloud is unusable (needs N x 8 finite "
+                              "non-negative HML parameters); the fallback curriculum is used meanwhile")
+        return w_hat[idx].copy(), np.ascontiguousarray(params[idx])
 
     def _open_loop_belief(self, context: PlanContext, p, max_steps):
         """The model's prediction through the finished trials (x, W_hat per sample), updated
@@ -152,7 +163,7 @@ class SNMPCCurriculum(Curriculum):
         if self._open_loop is None or self._open_loop[0] != done[:len(self._open_loop[0])]:
             start = context.history[0].start if context.history else context.current
             x = np.tile(TARGETS[start], (self.samples, 1))
-            w = np.tile(self.model.w_hat0, (self.samples, 1, 1))
+            w = np.tile(self.model.w_hat0(context.W), (self.samples, 1, 1))
             self._open_loop = ((), x, w)
         known, x, w = self._open_loop
         for index, target in done[len(known):]:
@@ -172,22 +183,30 @@ class SNMPCCurriculum(Curriculum):
         rng = np.random.default_rng(context.seed)
         last = context.history[-1].index if context.history else -1
         running = last < context.trial_index - 1  # the trial before has not ended yet
+        sample_params = None
         with self._lock:
             if context.belief is not None:
-                w = self._from_belief(context.belief, rng)
+                w, sample_params = self._from_belief(context.belief, rng)
                 start = context.history[-1].target if (running and context.history) else context.current
                 x = np.tile(TARGETS[start], (self.samples, 1))
             else:
                 x, w = self._open_loop_belief(context, p, max_steps)
         if context.cursor is not None:  # observed where the next rolled trial starts
             x[:] = context.cursor
+        # sample m rolls out with its own parameters when drawn jointly with its W_hat
+        groups = [(p, slice(None))] if sample_params is None else \
+            [(sample_params[m], slice(m, m + 1)) for m in range(self.samples)]
         if running:  # predict the end of the running trial, whose target is known
             seeds = rng.integers(0, 2**31 - 1, size=(self.samples, 1))
-            propagate(p, context.W, context.D, x, w, np.array([context.current]), seeds, max_steps)
+            for pm, sl in groups:
+                propagate(pm, context.W, context.D, x[sl], w[sl], np.array([context.current]), seeds[sl],
+                          max_steps)
         seeds = rng.integers(0, 2**31 - 1, size=(self.samples, self.horizon))
         costs = np.empty((self.samples, N_BRANCH ** self.horizon))
-        tree_costs(p, context.W, context.D, self._skill_weights(context), x, w, context.current,
-                   self.horizon, seeds, max_steps, self.betas, re_index(p[DT]), costs)
+        g = self._skill_weights(context)
+        for pm, sl in groups:
+            tree_costs(pm, context.W, context.D, g, x[sl], w[sl], context.current, self.horizon, seeds[sl],
+                       max_steps, self.betas, re_index(p[DT]), costs[sl])
         q = q_values(costs)
         probabilities = softmin(q, self.tau)
         candidates = admissible(context.current)

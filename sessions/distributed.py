@@ -9,7 +9,9 @@ module does that on
   by its scheduler ``ADDRESS`` (for example one started by dask-jobqueue on a SLURM cluster,
   ``tcp://10.0.0.5:8786``); the workers need this package installed at the same version;
 - local threads (:class:`ThreadExecutor`), without Dask: the numba kernels release the GIL, so
-  threads use every core for the fit.
+  threads use every core for the fit, the study and leverage.
+
+Both show the same tqdm progress bar (:func:`progress_bar`) on stderr when asked to.
 
 Reproducibility: a task's randomness must come from its spec, never from which worker runs it
 or when. :func:`task_seed` derives a task's seed from (base seed, task index, ...), so the
@@ -40,14 +42,13 @@ def task_seed(seed: int, *index: int) -> int:
     return int(np.random.SeedSequence([int(seed) & 0xFFFFFFFF, *[int(i) for i in index]]).generate_state(1)[0])
 
 
-def _progress_bar(total: int, desc: str, enabled: bool):
+def progress_bar(total: int, desc: str, enabled: bool = True, unit: str = "task"):
+    """The one progress bar of the commands (tqdm on stderr), or None when not ``enabled``."""
     if not enabled:
         return None
-    try:
-        from tqdm import tqdm
-    except ImportError:
-        return None
-    return tqdm(total=total, desc=desc, unit="task", file=sys.stderr, leave=True, dynamic_ncols=True)
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, leave=True, dynamic_ncols=True)
 
 
 class ThreadExecutor:
@@ -161,7 +162,7 @@ class DaskExecutor:
 
 def _collect(futures: dict, total: int, completed, desc, on_result, progress) -> list:
     results = [None] * total
-    bar = _progress_bar(total, desc, progress)
+    bar = progress_bar(total, desc, progress)
     try:
         for fut in completed:
             i = futures[fut]

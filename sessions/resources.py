@@ -9,6 +9,7 @@ import numpy as np
 
 from core.errors import ConfigError
 from core.presets import ModelPreset, parse_preset
+from sessions.config import read_text_file
 
 
 def _files():
@@ -20,22 +21,36 @@ def preset_names() -> list[str]:
     return sorted(p.name[:-5] for p in _files().joinpath("models").iterdir() if p.name.endswith(".toml"))
 
 
-def load_preset(name_or_path: str) -> ModelPreset:
-    """A packaged preset by name (e.g. "default", "kamboj2024-s03") or a preset TOML path."""
+def preset_text(name_or_path: str) -> tuple[str, str]:
+    """(TOML text, source description) of a packaged preset or a preset TOML path."""
     path = Path(name_or_path)
     if path.suffix == ".toml" and path.exists():
-        text, source = path.read_text("utf-8"), str(path)
+        return read_text_file(path, "model preset"), str(path)
+    res = _files().joinpath("models", f"{name_or_path}.toml")
+    if not res.is_file():
+        raise ConfigError(f"unknown model preset '{name_or_path}'; known presets: "
+                          f"{', '.join(preset_names())} (or give a path to a preset .toml)")
+    return res.read_text("utf-8"), f"preset {name_or_path}"
+
+
+def load_preset(name_or_path: str, text: str | None = None) -> ModelPreset:
+    """A packaged preset by name (e.g. "default", "kamboj2024-s03") or a preset TOML path;
+    ``text``: the preset's TOML as a session file stored it, used instead of looking it up."""
+    if text is None:
+        text, source = preset_text(name_or_path)
     else:
-        res = _files().joinpath("models", f"{name_or_path}.toml")
-        if not res.is_file():
-            raise ConfigError(f"unknown model preset '{name_or_path}'; known presets: "
-                              f"{', '.join(preset_names())} (or give a path to a preset .toml)")
-        text, source = res.read_text("utf-8"), f"preset {name_or_path}"
+        source = f"preset {name_or_path} (as stored in the session file)"
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{source} is not valid TOML: {exc}") from None
-    return parse_preset(data, source)
+    try:
+        return parse_preset(data, source)
+    except ConfigError:
+        raise
+    except (TypeError, ValueError, KeyError, AttributeError, IndexError) as exc:
+        raise ConfigError(f"{source} is not a valid model preset ({exc}); "
+                          "resources/models/README.md describes the format") from None
 
 
 def load_postures(name: str = "asl") -> dict[str, np.ndarray]:

@@ -18,13 +18,17 @@ import numpy as np
 from core.calibration import Mapping
 from core.curriculum import TrialSummary
 from core.errors import SessionFileError
-from core.game import target_index
 from hardware.simulated import SimulatedParticipant
 from sessions.config import resolve
+from sessions.completed_trials import completed_trials
+from sessions.file_lock import in_use_text
 from sessions.session_file import SessionData, read_session
-from sessions.simulate import Session, build_session
+from sessions.runner import ResumePoint
+from sessions.simulate import Session, build_session, make_glove
 
 COPIED_GROUPS = ("calibration", "trials", "decisions", "truth", "estimates", "events")
+#: Groups a resume rebuilds the session from: a damaged chunk in one of them refuses the resume.
+RESUMED_FROM = ("calibration", "stream", "trials", "decisions", "truth")
 
 
 def _mapping(d: SessionData) -> Mapping:
@@ -49,16 +53,7 @@ def config_of(session: SessionData | str | Path):
 
 def completed_history(d: SessionData) -> list[TrialSummary]:
     """The completed (not interrupted) trials of a session file, as the curricula see them."""
-    t = d.tables.get("trials", {})
-    out = []
-    for i in range(d.rows("trials")):
-        if t["interrupted"][i]:
-            continue
-        out.append(TrialSummary(index=int(t["trial"][i]), block=int(t["block"][i]),
-                                start=target_index(t["start"][i]), target=target_index(t["target"][i]),
-                                duration=float(t["duration"][i]), captured=bool(t["captured"][i]),
-                                re=float(t["re"][i]), sot=float(t["sot"][i])))
-    return out
+    return [trial.summary() for trial in completed_trials(d, samples=False)[0]]
 
 
 def _kept_stream(d: SessionData, n_done: int):
@@ -77,30 +72,38 @@ def _kept_stream(d: SessionData, n_done: int):
     return {k: v[keep] for k, v in s.items()}
 
 
-def _restore_participant(p: SimulatedParticipant, d: SessionData, stream, seed, n_done, t_last):
-    p.rng = np.random.default_rng(np.random.SeedSequence([seed, 104729, n_done]))
-    truth = d.tables.get("truth")
-    if truth is not None and d.rows("truth"):
-        p.w_hat = np.array(truth["w_hat"][-1], dtype=float)
-    if stream is not None:
-        p.q = np.array(stream["q"][-1], dtype=float)
-        p.k = int(round(t_last / p.dt)) + 1
-
-
-def resume_session(old: str | Path, new: str | Path, estimator=None, listeners=(),
+def resume_session(old: str | Path, new: str | Path, estimator=None, subscribers=(),
                    **runner_options) -> Session:
     """Build a session that continues ``old`` into the new file ``new`` (nothing runs yet)."""
+    writer = in_use_text(old)
+    if writer is not None:
+        raise SessionFileError(f"{old} is being written now by {writer}; resume it only after "
+                               "that session has ended (or was stopped)")
     d = read_session(old)
     if d.attrs.get("status") == "completed":
         raise SessionFileError(f"{old} is a completed session; there is nothing to resume")
+    lost = [p for p in d.problems if p.split("/")[0] in RESUMED_FROM]
+    if lost:  # the continuation would be built on rows that are not there
+        raise SessionFileError(f"{old} has damaged parts a resume needs ({'; '.join(lost)}); "
+                               "`curriculum-console inspect` shows what is left of it")
     config = config_of(d)
-    mapping = _mapping(d)
     history = completed_history(d)
     n_done = len(history)
-    session = build_session(config, new, estimator=estimator, listeners=listeners,
-                            extra_attrs={"resumed_from": str(Path(old).resolve())}, **runner_options)
-    w = session.writer
     stream = _kept_stream(d, n_done)
+    t_last = float(stream["t"][-1]) if stream is not None else 0.0
+    source = make_glove(config)
+    if isinstance(source, SimulatedParticipant):  # its hidden state from the file
+        truth = d.tables.get("truth")
+        source.restore(np.random.SeedSequence([int(config["session.seed"]), 104729, n_done]),
+                       truth["w_hat"][-1] if truth is not None and d.rows("truth") else None,
+                       stream["q"][-1] if stream is not None else None, t_last)
+    session = build_session(config, new, estimator=estimator, subscribers=subscribers, source=source,
+                            resume=ResumePoint(_mapping(d), tuple(history), estimator_state=d),
+                            extra_attrs={"resumed_from": str(Path(old).resolve()),
+                                         **({"session_id": str(d.attrs["session_id"])}
+                                            if d.attrs.get("session_id") else {})},
+                            **runner_options)
+    w = session.writer
     if stream is not None:
         w.append("stream", **stream)
     for group in COPIED_GROUPS:
@@ -111,13 +114,7 @@ def resume_session(old: str | Path, new: str | Path, estimator=None, listeners=(
             w.append(group, **table)
     for name, value in d.fixed.items():
         w.write_fixed(name, value)
-    t_last = float(stream["t"][-1]) if stream is not None else 0.0
     w.append("events", t=[t_last], kind=["resumed"],
              message=[f"resumed from {Path(old).name} after {n_done} completed trials"])
     w.flush()
-
-    if isinstance(session.source, SimulatedParticipant):
-        _restore_participant(session.source, d, stream, int(config["session.seed"]), n_done, t_last)
-    session.runner.mapping = mapping
-    session.runner.continue_from(history, estimator_state=d)
     return session

@@ -2,67 +2,55 @@
 
 One :class:`SessionRunner` drives both the GUI (in a worker thread) and the headless
 ``simulate`` command. It pulls frames from a :class:`hardware.source.GloveSource`, maps them to
-the cursor, applies the game rules, appends everything to the session file, feeds finished
-trials to the estimator and asks the curriculum for the next target one trial ahead, in a
-worker, so that the game never waits for planning unless the plugin is slower than a trial.
+the cursor and applies the game rules; its parts do the rest: the
+:class:`sessions.recorder.Recorder` appends everything to the session file, the
+:class:`sessions.estimate_pipeline.EstimatePipeline` feeds finished trials to the estimator,
+and the :class:`sessions.decision_scheduler.DecisionScheduler` asks the curriculum for the next
+target one trial ahead, so that the game never waits for planning unless the plugin is slower
+than a trial.
 
 Threading: ``run`` blocks its thread; ``pause``/``resume``/``abort`` and ``snapshot`` may be
 called from any other thread.
 """
 from __future__ import annotations
 
-import concurrent.futures as cf
 import threading
 import time
-from dataclasses import dataclass, replace
-from typing import Callable, Protocol
+from dataclasses import dataclass
+from typing import Callable, Iterable, TypeVar
 
 import numpy as np
 
 from core.calibration import CalibrationSettings, Mapping, calibrate
-from core.curriculum import Curriculum, Decision, PlanContext, TrialSummary, admissible, random_decision
-from core.errors import CalibrationError, ConsoleError, PluginError
-from core.game import CAPTURE_SAMPLES, CAPTURE_VARIANCE, TARGETS, captured, reach_error, score, straightness
+from core.curriculum import Curriculum, PlanContext, TrialSummary
+from core.errors import CalibrationError, SessionAborted
+from core.estimator import Estimator, TrialData
+from core.game import CAPTURE_VARIANCE, TARGETS, capture_samples, captured, reach_error, score, straightness
 from hardware.source import GloveDisconnected, GloveSource, Task
-from plugins.heuristic import HeuristicCurriculum
 from sessions.config import SessionConfig
-from sessions.session_file import MAX_CANDIDATES, SessionWriter
+from sessions.decision_scheduler import DecisionScheduler
+from sessions.estimate_pipeline import EstimatePipeline
+from sessions.events import (Calibrated, DecisionMade, EstimateReady, EventBus, GloveState, LogEntry,
+                             PhaseChanged, SessionEvent, TrialFinished)
+from sessions.recorder import Recorder
+from sessions.session_file import DiskFullError, SessionWriter
 
 START_TARGET = 2  #: the session starts with the cursor at the centre target (2.5, 2.5)
-FLUSH_EVERY = 100  #: samples between flushes outside trials (1 s at 100 Hz)
+E = TypeVar("E", bound=SessionEvent)
 
-
-class SessionAborted(ConsoleError):
-    """The experimenter aborted the session; everything recorded so far is in the file."""
+__all__ = ["SessionRunner", "Snapshot", "ResumePoint", "SessionAborted", "TrialData", "Estimator",
+           "START_TARGET"]
 
 
 @dataclass(frozen=True)
-class TrialData:
-    """The samples of one finished trial, as the estimator receives them.
-    t (T,) s; q (T, n) rad; x (T, 2) game units; start/target: centres in game units."""
+class ResumePoint:
+    """Where an interrupted session continues: its mapping (no calibration), its completed
+    trials (no familiarization; training goes on after the last one) and the old file's
+    SessionData, from which the estimator restores its checkpoint."""
 
-    index: int
-    t: np.ndarray
-    q: np.ndarray
-    x: np.ndarray
-    start: np.ndarray
-    target: np.ndarray
-    interrupted: bool
-
-
-class Estimator(Protocol):
-    """What the runner needs of a skill estimator (the particle filter implements it)."""
-
-    def begin(self, mapping: Mapping, seed: int) -> None: ...
-
-    def update(self, trial: TrialData) -> dict: ...  # one /estimates row (without "trial");
-    # an optional "messages" entry (strings) is logged as events of kind "estimator" instead
-
-    def belief(self): ...  # a core.curriculum.Belief, or None
-
-    # Optional: ``reserved_datasets(n_joints) -> {path: (dtype, shape)}`` fixed datasets the
-    # writer creates up front, and ``checkpoint() -> {path: array}`` written into them after
-    # every estimate (so a resumed session continues from the filter's state).
+    mapping: Mapping
+    history: tuple[TrialSummary, ...]
+    estimator_state: object = None
 
 
 @dataclass(frozen=True)
@@ -81,41 +69,45 @@ class Snapshot:
     posture: str | None
     elapsed_in_trial: float
     message: str
+    estimates_behind: int = 0  #: finished trials the estimator has not delivered yet
 
 
 class SessionRunner:
     """Runs one session. ``writer`` may be None (nothing is saved, e.g. in quick tests);
-    ``mapping`` skips calibration (the GUI wizard calibrates on its own);
-    ``listeners`` are called from the runner thread as ``listener(kind, payload)`` with kind
-    "phase", "trial", "estimate", "event", "calibration", "decision"."""
+    ``mapping`` skips calibration (the GUI wizard calibrates on its own); ``resume`` continues
+    an interrupted session (:class:`ResumePoint`; its mapping is used);
+    ``subscribers`` are (event type, callback) pairs, as for :meth:`subscribe`."""
 
     def __init__(self, config: SessionConfig, source: GloveSource, curriculum: Curriculum,
                  writer: SessionWriter | None = None, estimator: Estimator | None = None,
                  mapping: Mapping | None = None, pause_at_breaks: bool = False,
-                 auto_resume_after_reconnect: bool = True,
-                 listeners: tuple[Callable[[str, object], None], ...] = ()):
+                 auto_resume_after_reconnect: bool = True, resume: ResumePoint | None = None,
+                 subscribers: Iterable[tuple[type[SessionEvent], Callable]] = ()):
         self.config = config
         self.source = source
-        self.curriculum = curriculum
         self.writer = writer
+        self.recorder = Recorder(writer)
         self.estimator = estimator
-        self.mapping = mapping
+        self.mapping = resume.mapping if resume is not None else mapping
         self._calibration_samples = None  # set by use_calibration
-        self._resume_at = None  # (first trial, current target) set by continue_from
-        self._estimator_state = None
+        self._resume_point = resume
         self._disconnects = 0  # counts glove losses; a posture being recorded starts again
         self.pause_at_breaks = pause_at_breaks
         self.auto_resume = auto_resume_after_reconnect
-        self.listeners = list(listeners)
+        self._bus = EventBus(lambda message: self._event("warning", message, notify=False))
+        for kind, callback in subscribers:
+            self._bus.subscribe(kind, callback)
         self.seed = int(config["session.seed"])
         self.blocks = int(config["protocol.blocks"])
         self.per_block = int(config["protocol.trials_per_block"])
-        self.history: list[TrialSummary] = []
-        self.estimates: list[dict] = []
+        self.history: list[TrialSummary] = list(resume.history) if resume is not None else []
         self._lock = threading.Lock()
         self._pause = threading.Event()
-        self._resume = threading.Event()
+        self._resumed = threading.Event()
         self._abort = threading.Event()
+        self._abort_reason = "session aborted by the experimenter"
+        self.stop_reason = ""  # why a session ended "interrupted" (a full disk)
+        self._mapping_saved = resume is not None  # /calibration holds the mapping (resumable)
         self._skip = threading.Event()
         self._k = 0  # index of the training trial running or next
         self._phase = "idle"
@@ -127,32 +119,67 @@ class SessionRunner:
         self._cursor = None
         self._trial_t0 = None
         self._t = 0.0
-        self._stream_pending = 0
-        self._planner = cf.ThreadPoolExecutor(1, thread_name_prefix="curriculum")
-        self._plan_gate = threading.Lock()  # one curriculum call at a time (see _plan_job)
-        self._late_plan: cf.Future | None = None  # a plan that missed its deadline
-        self._estimator_pool = cf.ThreadPoolExecutor(1, thread_name_prefix="estimator")
-        self._estimate_futures: list[tuple[int, cf.Future]] = []
+        self._t_wall = None  # time.monotonic() when the frame at self._t was read
+        self.pipeline = EstimatePipeline(estimator, self.recorder, self._event,
+                                         lambda k, row: self._bus.publish(EstimateReady(k, row)))
+        self.decisions = DecisionScheduler(curriculum, config["protocol.decision_deadline_s"],
+                                           self._context, self.pipeline.belief, self._event,
+                                           self._check_abort)
 
     # -- control from other threads ---------------------------------------------------------
     def pause(self) -> None:
         """Pause at the end of the running trial (immediately outside trials)."""
-        self._resume.clear()
+        self._resumed.clear()
         self._pause.set()
 
     def resume(self) -> None:
         self._pause.clear()
-        self._resume.set()
+        self._resumed.set()
 
-    def abort(self) -> None:
-        """Stop as soon as possible; the file keeps everything recorded and says "aborted"."""
+    def abort(self, reason: str = "session aborted by the experimenter",
+              wait_for_estimates: bool = True) -> None:
+        """Stop as soon as possible (within a frame or 0.1 s of any wait); the file keeps
+        everything recorded and says "aborted", with ``reason`` as the aborted event's message.
+        The estimator still catches up with the trials done (the GUI shows its progress and can
+        cut it short, :meth:`stop_estimating`) unless ``wait_for_estimates`` is False, as for
+        Ctrl-C on the command line: then the estimates not delivered yet are given up at once."""
+        self._abort_reason = reason
+        if not wait_for_estimates:
+            self.pipeline.stop()
         self._abort.set()
-        self._resume.set()
+        self._resumed.set()
 
     def skip_block(self) -> None:
         """End the current block at the end of the running trial; training goes on with the
-        next block (after the last block the session ends). Skipped trials are not run."""
+        next block. Skipped trials are not run. Skipping in the last block ends the session
+        "aborted" (not completed: it can be resumed to run the rest)."""
         self._skip.set()
+
+    def stop_estimating(self) -> None:
+        """Cut the estimator's catch-up short at the end of a session (the filter may lag many
+        trials): the estimates written so far stay, the others are given up and an event of
+        kind "estimator" says after which trial the estimates stop."""
+        self.pipeline.stop()
+
+    @property
+    def plan_running_late(self) -> bool:
+        """True while a curriculum call that missed its deadline still runs: until it returns,
+        later plans cannot start and their trials get the fallback at once."""
+        return self.decisions.running_late
+
+    @property
+    def curriculum(self) -> Curriculum:
+        """The curriculum plugin that decides (set it before ``run``)."""
+        return self.decisions.curriculum
+
+    @curriculum.setter
+    def curriculum(self, curriculum: Curriculum) -> None:
+        self.decisions.curriculum = curriculum
+
+    @property
+    def estimates(self) -> list[dict]:
+        """The /estimates rows written so far."""
+        return self.pipeline.estimates
 
     def snapshot(self) -> Snapshot:
         now = self._t
@@ -162,45 +189,49 @@ class SessionRunner:
             block=self._k // self.per_block + 1,
             trial=len(self.history), trials_total=self.blocks * self.per_block,
             target=self._target, start=self._start, cursor=self._cursor, posture=self._posture,
-            elapsed_in_trial=(now - t0) if t0 is not None else 0.0, message=self._message)
+            elapsed_in_trial=(now - t0) if t0 is not None else 0.0, message=self._message,
+            estimates_behind=self.pipeline.behind)
+
+    def subscribe(self, kind: type[E], callback: Callable[[E], None]) -> Callable[[], None]:
+        """Call ``callback(event)`` in the runner's thread for every event of type ``kind``
+        (a :class:`sessions.events.SessionEvent` subclass; SessionEvent itself: all of them);
+        returns a function that ends the subscription. A callback that raises is logged as a
+        warning and the session goes on."""
+        return self._bus.subscribe(kind, callback)
 
     # -- helpers ------------------------------------------------------------------------------
-    def _notify(self, kind, payload):
-        for listener in self.listeners:
-            try:
-                listener(kind, payload)
-            except Exception as exc:  # noqa: BLE001 - a broken listener must not stop a session
-                self._event("warning", f"listener failed: {type(exc).__name__}: {exc}", notify=False)
+
+    def _now(self) -> float:
+        """Session time now (s, the frames' clock): the last frame's time, plus the wall time
+        since it was read when the source runs in real time (while the glove is lost no frame
+        comes, and events must still carry the time they happened)."""
+        if self.source.virtual_clock or self._t_wall is None:
+            return self._t
+        return self._t + (time.monotonic() - self._t_wall)
 
     def _event(self, kind: str, message: str, notify: bool = True) -> None:
         self._message = message
-        if self.writer is not None:
-            self.writer.append("events", t=[self._t], kind=[kind], message=[message])
+        t = self._now()
+        self.recorder.event(t, kind, message)
         if notify:
-            self._notify("event", (self._t, kind, message))
+            self._bus.publish(LogEntry(t, kind, message))
 
     def _set_phase(self, phase: str, task: Task) -> None:
         self._phase = phase
         self.source.set_task(task)
-        self._notify("phase", phase)
+        self._bus.publish(PhaseChanged(phase))
 
-    def _flush(self):
-        if self.writer is not None:
-            self.writer.flush()
-        self._stream_pending = 0
-
-    def _record_stream(self, t, q, x, trial):
-        if self.writer is not None:
-            self.writer.append("stream", t=t, q=q, x=x, trial=trial)
+    def _check_abort(self) -> None:
+        if self._abort.is_set():
+            raise SessionAborted(self._abort_reason)
 
     def _read(self, timeout):
         """Next frame, honouring abort; GloveDisconnected propagates to the caller."""
         while True:
-            if self._abort.is_set():
-                raise SessionAborted("session aborted by the experimenter")
+            self._check_abort()
             frame = self.source.read(timeout)
             if frame is not None:
-                self._t = frame.t
+                self._t, self._t_wall = frame.t, time.monotonic()
                 return frame
 
     def _loose_frame(self, timeout):
@@ -214,10 +245,7 @@ class SessionRunner:
                 self._handle_disconnect(exc)
         x = self.mapping.cursor(frame.q) if self.mapping is not None else np.full(2, np.nan)
         self._cursor = (float(x[0]), float(x[1]))
-        self._record_stream([frame.t], frame.q[None], x[None], [-1])
-        self._stream_pending += 1
-        if self._stream_pending >= FLUSH_EVERY:
-            self._flush()
+        self.recorder.loose_sample(frame.t, frame.q, x)
         return frame
 
     def _wait_while_paused(self, timeout):
@@ -226,29 +254,33 @@ class SessionRunner:
             return
         self._event("pause", "session paused")
         self._status = "paused"
-        self._flush()
-        while not self._resume.is_set():
+        self.recorder.flush()
+        while not self._resumed.is_set():
             if self._abort.is_set():
-                raise SessionAborted("session aborted by the experimenter")
+                raise SessionAborted(self._abort_reason)
+            self.pipeline.collect(block=False)  # e.g. the block's last trial, during a break
             if self.source.virtual_clock:
-                self._resume.wait(0.02)
+                self._resumed.wait(0.02)
             else:
                 self._loose_frame(timeout)
+        if self._abort.is_set():  # abort wakes the wait too: stop here, no new trial
+            raise SessionAborted(f"{self._abort_reason} while paused")
         self._status = "running"
         self._event("resume", "session resumed")
 
     def _handle_disconnect(self, exc):
-        """Glove lost: record it, pause, reconnect with the source's back-off. A source that
-        cannot come back (a replay played to its end: ``exc.final``) ends the session."""
-        if getattr(exc, "final", False):
+        """Glove lost: record it and reconnect with the source's back-off; the session is on
+        hold meanwhile (status "disconnected"). Afterwards it goes on ("running"), unless the
+        experimenter asked for a pause meanwhile or before, or auto-resume is off: then the
+        pause takes effect before the next trial and Resume continues. A source that cannot
+        come back (a replay played to its end: ``exc.final``) ends the session."""
+        if exc.final:
             raise SessionAborted(f"the glove source ended: {exc}")
         self._disconnects += 1
-        paused_before = self._pause.is_set()
-        self._event("disconnect", f"glove disconnected ({exc}); session paused until it is back")
-        self._flush()
-        self._status = "disconnected"
-        self._resume.clear()
-        self._pause.set()
+        self._event("disconnect", f"glove disconnected ({exc}); waiting for it to come back")
+        self._bus.publish(GloveState(False, str(exc)))
+        self.recorder.flush()
+        status, self._status = self._status, "disconnected"
         while True:
             if self._abort.is_set():
                 raise SessionAborted("session aborted while the glove was disconnected")
@@ -258,43 +290,62 @@ class SessionRunner:
             except GloveDisconnected as again:
                 self._message = f"waiting for the glove: {again}"
                 time.sleep(0.5)
-        self._event("reconnect", "glove reconnected")
-        self._status = "paused"
-        if self.auto_resume and not paused_before:
-            self.resume()
+        if not self.auto_resume:
+            self.pause()
+        self._status = status
+        held = " (paused: click Resume to go on)" if self._pause.is_set() else "; the session goes on"
+        self._event("reconnect", f"glove reconnected: {self.source.describe()}" + held)
+        self._bus.publish(GloveState(True, self.source.describe()))
 
     # -- phases -------------------------------------------------------------------------------
     def run(self) -> str:
         """Run the whole session; returns the final status ("completed" or "aborted")."""
         status = "aborted"
         self._status = "running"
-        self.source.start()
         try:
+            self.source.start()
+            # provenance once connected (device id, port, mode, parser of a DK1)
+            self._event("glove", f"glove: {self.source.describe()}")
+            self._bus.publish(GloveState(True, self.source.describe()))
             if self.mapping is None:
                 self._calibrate()
             elif self._calibration_samples is not None:
                 self._save_calibration(*self._calibration_samples)
             self._set_mapping(self.mapping)
-            if self._resume_at is None:
+            if self._resume_point is None:
                 self._familiarize()
             self._train()
             status = "completed"
         except SessionAborted as exc:
             self._event("aborted", str(exc))
+        except DiskFullError as exc:
+            status = "interrupted"
+            self.stop_reason = str(exc)
+            self._event("disk-full", str(exc))
         except Exception as exc:
+            # resumable once the mapping is in the file; before that the start failed
+            status = "interrupted" if self._mapping_saved else "failed"
             self._event("error", f"{type(exc).__name__}: {exc}")
             raise
         finally:
+            self._status = "finishing"  # while the estimator catches up
+            self.pipeline.finish()
+            if status == "completed" and self._abort.is_set():  # e.g. Ctrl-C during the catch-up
+                status = "aborted"
+                self._event("aborted", f"{self._abort_reason} while the estimator caught up")
             self._status = status
-            self._finish_estimates()
-            self._planner.shutdown(wait=False, cancel_futures=True)
-            self._estimator_pool.shutdown(wait=False, cancel_futures=True)
+            self.pipeline.shutdown()
             self.source.stop()
-            if self.writer is not None:
-                self.writer.close(status)
+            self.recorder.close(status, {"glove": self._describe_glove()})
             self._phase = "done"
-            self._notify("phase", "done")
+            self._bus.publish(PhaseChanged("done"))
         return status
+
+    def _describe_glove(self) -> str:
+        try:
+            return self.source.describe()
+        except Exception as exc:  # noqa: BLE001 - provenance must not stop the file's closing
+            return f"(description failed: {exc})"
 
     def _record_posture(self, name, timeout):
         self._posture = name
@@ -333,18 +384,6 @@ class SessionRunner:
         self._calibration_samples = (np.asarray(samples), list(labels))
         return self.mapping
 
-    def continue_from(self, history: list[TrialSummary], estimator_state=None) -> None:
-        """Continue an interrupted session after ``history`` (its completed trials): no
-        calibration (the runner must have been given the mapping) and no familiarization.
-        ``estimator_state`` (the old file's SessionData) goes to ``estimator.restore`` if the
-        estimator has one, after ``begin``."""
-        if self.mapping is None:
-            raise ValueError("continue_from needs the mapping of the interrupted session")
-        self.history = list(history)
-        self._estimator_state = estimator_state
-        current = history[-1].target if history else START_TARGET
-        self._resume_at = (history[-1].index + 1 if history else 0, current)
-
     def _calibrate(self):
         names = list(self.config["calibration.postures"])
         settings = self.calibration_settings()
@@ -368,24 +407,16 @@ class SessionRunner:
         self._save_calibration(samples, labels)
 
     def _save_calibration(self, samples, labels):
-        """Write the calibration samples and the mapping to the file; tell the listeners."""
-        if self.writer is not None:
-            m = self.mapping
-            self.writer.append("calibration", q=samples, labels=labels)
-            for key, value in (("Phi", m.phi), ("W", m.W), ("C", m.C), ("q_mean", m.q_mean),
-                               ("unit", m.unit), ("eigenvalues", m.eigenvalues),
-                               ("explained", m.explained)):
-                self.writer.write_fixed(f"calibration/{key}", value)
-            self._flush()
-        self._notify("calibration", self.mapping)
+        """Write the calibration samples and the mapping to the file; tell the subscribers."""
+        self.recorder.calibration(samples, labels, self.mapping)
+        self._mapping_saved = True
+        self._bus.publish(Calibrated(self.mapping))
 
     def _set_mapping(self, mapping):
         self.source.set_mapping(mapping)
-        if self.estimator is not None:
-            self.estimator.begin(mapping, self.seed)
-            restore = getattr(self.estimator, "restore", None)
-            if self._estimator_state is not None and restore is not None:
-                restore(self._estimator_state)
+        resume = self._resume_point
+        self.pipeline.begin(mapping, self.seed, len(self.history),
+                            resume.estimator_state if resume is not None else None)
 
     def _familiarize(self):
         self._set_phase("familiarization", Task("familiarization"))
@@ -397,122 +428,26 @@ class SessionRunner:
             t0 = frame.t if t0 is None else t0
             if frame.t - t0 >= duration - 1e-9:
                 break
-        self._flush()
+        self.recorder.flush()
 
     # -- training -----------------------------------------------------------------------------
     def _decision_seed(self, k):
         return int(np.random.SeedSequence([self.seed, 7919, k]).generate_state(1)[0])
 
-    def _context(self, k, current, belief=None):
+    def _context(self, k: int, current: int) -> PlanContext:
+        """What the curriculum knows when it plans trial k (the belief is added in its thread)."""
         m = self.mapping
         return PlanContext(trial_index=k, current=current, history=tuple(self.history),
-                           seed=self._decision_seed(k), belief=belief, W=m.W, D=m.D,
-                           params=getattr(self.estimator, "params", None), cursor=self._cursor)
-
-    def _plan_job(self, future, context, belief):
-        """Run the plugin in its daemon thread, one call at a time (a late earlier call is
-        waited for unless this one is given up meanwhile); ``belief`` is the estimator's belief
-        as a future of the estimator thread, i.e. after every trial in ``context.history``."""
-        while not self._plan_gate.acquire(timeout=0.02):
-            if future.cancelled():
-                return
-        try:
-            if not future.set_running_or_notify_cancel():
-                return
-            t = time.perf_counter()
-            try:
-                if belief is not None:
-                    context = replace(context, belief=belief.result())
-                decision = self.curriculum.choose(context)
-            except BaseException as exc:  # noqa: BLE001 - handed to _take_decision
-                future.set_exception(exc)
-            else:
-                future.set_result((decision, (time.perf_counter() - t) * 1e3))
-        finally:
-            self._plan_gate.release()
-
-    def _submit_plan(self, k, current, deferred=True):
-        """Start planning trial k in a daemon thread (a hung plugin cannot keep the process
-        alive) and return its future. A curriculum with ``plan_ahead = False`` is planned only
-        when the trial before has ended: then this returns None and _take_decision submits."""
-        if deferred and not getattr(self.curriculum, "plan_ahead", True):
-            return None
-        belief = None
-        if self.estimator is not None and self.curriculum.uses_belief:
-            belief = self._estimator_pool.submit(self.estimator.belief)
-        future = cf.Future()
-        threading.Thread(target=self._plan_job, args=(future, self._context(k, current), belief),
-                         name=f"curriculum-trial-{k + 1}", daemon=True).start()
-        return future
-
-    def _fallback_decision(self, k, current):
-        """The curriculum's configured fallback (its ``fallback`` attribute: "heuristic" or
-        "random"), marked as a fallback."""
-        if getattr(self.curriculum, "fallback", "random") == "heuristic":
-            try:
-                return replace(HeuristicCurriculum().choose(self._context(k, current)), fallback=True)
-            except Exception as exc:  # noqa: BLE001 - then random, the fallback of last resort
-                self._event("error", f"heuristic fallback failed for trial {k + 1} "
-                            f"({type(exc).__name__}: {exc}); a random target was used")
-        return random_decision(current, self._decision_seed(k), fallback=True)
-
-    def _take_decision(self, k, current, future):
-        """The decision for trial k, waiting at most the deadline; otherwise the fallback.
-
-        While a plan that missed its deadline is still running, later plans cannot start, so
-        they are given up at once instead of waiting out the deadline every trial.
-        """
-        deadline = self.config["protocol.decision_deadline_s"]
-        t = time.perf_counter()
-        if future is None:
-            future = self._submit_plan(k, current, deferred=False)
-        planning_ms = np.nan
-        name = self.curriculum.name
-        fallback = getattr(self.curriculum, "fallback", "random")
-        late = self._late_plan
-        try:
-            if late is not None and not late.done() and future.cancel():
-                raise cf.TimeoutError
-            decision, planning_ms = future.result(timeout=deadline)
-            if not isinstance(decision, Decision) or decision.chosen not in admissible(current):
-                raise PluginError(f"returned {decision!r}, not a Decision among {admissible(current)}")
-        except cf.TimeoutError:
-            if future.cancelled() or future.cancel():  # never started: an earlier plan ran late
-                why = "is still busy with an earlier plan that missed its deadline"
-            else:
-                why = f"missed the {deadline:g} s deadline"
-                self._late_plan = future
-            self._event("warning", f"curriculum '{name}' {why} for trial {k + 1}; "
-                        f"the {fallback} fallback chose the target")
-            decision = self._fallback_decision(k, current)
-        except Exception as exc:  # noqa: BLE001 - a failing plugin must not end the session
-            self._event("error", f"curriculum '{name}' failed for trial {k + 1} "
-                        f"({type(exc).__name__}: {exc}); the {fallback} fallback chose the target")
-            decision = self._fallback_decision(k, current)
-        waited_ms = (time.perf_counter() - t) * 1e3
-        return decision, planning_ms, waited_ms
-
-    def _write_decision(self, k, decision, planning_ms, waited_ms):
-        if self.writer is None:
-            return
-        n = MAX_CANDIDATES
-        cand = np.full(n, -1, dtype=np.int32)
-        qv = np.full(n, np.nan)
-        pr = np.full(n, np.nan)
-        m = len(decision.candidates)
-        cand[:m] = decision.candidates
-        pr[:m] = decision.probabilities
-        if decision.q_values:
-            qv[:m] = decision.q_values
-        self.writer.append("decisions", trial=[k], chosen=[decision.chosen], candidates=cand[None],
-                           q_values=qv[None], probabilities=pr[None], planning_ms=[planning_ms],
-                           waited_ms=[waited_ms], fallback=[int(decision.fallback)])
+                           seed=self._decision_seed(k), belief=None, W=m.W, D=m.D,
+                           params=self.estimator.params if self.estimator is not None else None,
+                           cursor=self._cursor)
 
     def _train(self):
         total = self.blocks * self.per_block
-        k, current = self._resume_at or (0, START_TARGET)
-        max_samples = int(np.ceil(self.config["protocol.max_trial_s"] / 0.01)) + 1
-        future = self._submit_plan(k, current)
+        k, current = 0, START_TARGET
+        if self._resume_point is not None and self.history:
+            k, current = self.history[-1].index + 1, self.history[-1].target
+        future = self.decisions.submit(k, current)
         breaks_done = set()
         while k < total:
             block = k // self.per_block
@@ -520,19 +455,19 @@ class SessionRunner:
                 breaks_done.add(block)  # once, even when the block's first trial is repeated
                 self._block_break(block)
             self._wait_while_paused(self.config["glove.read_timeout_s"])
-            decision, planning_ms, waited_ms = self._take_decision(k, current, future)
+            decision, planning_ms, waited_ms = self.decisions.take(k, current, future)
             target_idx = decision.chosen
-            future = self._submit_plan(k + 1, target_idx) if k + 1 < total else None
-            trial = self._run_trial(k, block, current, target_idx, max_samples)
-            self._write_decision(k, decision, planning_ms, waited_ms)
-            self._notify("decision", (k, decision, planning_ms, waited_ms))
+            future = self.decisions.submit(k + 1, target_idx) if k + 1 < total else None
+            trial = self._run_trial(k, block, current, target_idx)
+            self.recorder.decision(k, decision, planning_ms, waited_ms)
+            self._bus.publish(DecisionMade(k, decision, planning_ms, waited_ms))
             if trial.interrupted:
                 # the same target again, planned from the same place
-                future = self._planner.submit(lambda d=decision: (d, 0.0))
-                self._flush()
+                future = self.decisions.repeat(decision)
+                self.recorder.flush()
                 continue
             current = target_idx
-            self._collect_estimates(block=False)
+            self.pipeline.collect(block=False)
             k += 1
             if self._skip.is_set():
                 self._skip.clear()
@@ -540,9 +475,12 @@ class SessionRunner:
                 if k < next_block:
                     self._event("skip", f"block {block + 1} ended early by the experimenter after "
                                 f"{k - block * self.per_block} of {self.per_block} trials")
+                    if next_block >= total:  # the last block: the session was not completed
+                        raise SessionAborted(f"the session was ended early in its last block, "
+                                             f"after {len(self.history)} of {total} trials")
                     k = next_block
             self._k = k
-            self._flush()
+            self.recorder.flush()
         self._set_phase("idle", Task("idle"))
 
     def _block_break(self, block):
@@ -559,25 +497,31 @@ class SessionRunner:
                     break
         if self.pause_at_breaks:
             self.pause()
-        self._flush()
+        self.recorder.flush()
 
-    def _run_trial(self, k, block, start_idx, target_idx, max_samples) -> TrialData:
+    def _run_trial(self, k, block, start_idx, target_idx) -> TrialData:
+        """Trial k from target start_idx to target_idx: until the capture rule holds or
+        ``protocol.max_trial_s`` of glove time (the frames' clock, whatever its rate) have
+        passed since the trial's first frame (to within half a frame at the glove's rate)."""
         target = TARGETS[target_idx]
         start = TARGETS[start_idx]
         self._target = (float(target[0]), float(target[1]))
         self._start = (float(start[0]), float(start[1]))
         self._set_phase("training", Task("training", target=self._target, trial_start=True))
         n = self.source.n_joints
-        ts = np.empty(max_samples)
-        qs = np.empty((max_samples, n))
-        xs = np.empty((max_samples, 2))
+        limit_s = self.config["protocol.max_trial_s"] - 0.5 / self.source.rate_hz
+        window = capture_samples(self.source.rate_hz)  # 0.15 s of this glove's frames
+        size = int(np.ceil(self.config["protocol.max_trial_s"] * self.source.rate_hz * 1.25)) + 16
+        ts = np.empty(size)
+        qs = np.empty((size, n))
+        xs = np.empty((size, 2))
         C = self.mapping.C
         offset = 2.5 - C @ self.mapping.q_mean
         timeout = self.config["glove.read_timeout_s"]
         interrupted = False
         got = False
         i = 0
-        while i < max_samples:
+        while True:
             try:
                 frame = self._read(timeout)
             except GloveDisconnected as exc:
@@ -588,14 +532,18 @@ class SessionRunner:
                 break
             if i == 0:
                 self._trial_t0 = frame.t
+            if i == len(ts):  # a glove faster than its nominal rate
+                ts, qs, xs = (np.concatenate([a, np.empty_like(a)]) for a in (ts, qs, xs))
             ts[i] = frame.t
             qs[i] = frame.q
             x = C @ frame.q + offset
             xs[i] = x
             self._cursor = (x[0], x[1])
             i += 1
-            if captured(xs, i, target, CAPTURE_SAMPLES, CAPTURE_VARIANCE):
+            if captured(xs, i, target, window, CAPTURE_VARIANCE):
                 got = True
+                break
+            if frame.t - ts[0] >= limit_s:
                 break
         self._trial_t0 = None
         if not interrupted:
@@ -609,53 +557,18 @@ class SessionRunner:
         re = reach_error(ts - ts[0], xs, target)
         sot = straightness(xs, start, target)
         sc = score(re, sot, duration)
-        self._record_stream(ts, qs, xs, np.full(len(ts), k, dtype=np.int32))
-        if self.writer is not None:
-            self.writer.append("trials", trial=[k], block=[block], target=target[None], start=start[None],
-                               t_start=[ts[0]], duration=[duration], captured=[int(got)], re=[re],
-                               sot=[sot], score=[sc], interrupted=[int(interrupted)])
-            truth = getattr(self.source, "truth", None)
-            if truth is not None and not interrupted:
-                w_hat, f = truth()
-                self.writer.append("truth", w_hat=w_hat[None], fme=[f])
+        self.recorder.trial(k, block, start, target, ts, qs, xs, got, interrupted, re, sot, sc)
         if interrupted:
             return
+        true_w_hat = true_fme = None
+        if self.source.has_truth:
+            true_w_hat, true_fme = self.source.truth()
+            self.recorder.truth(true_w_hat, true_fme)
         summary = TrialSummary(index=k, block=block, start=int(np.argmin(np.abs(TARGETS - start).sum(1))),
                                target=int(np.argmin(np.abs(TARGETS - target).sum(1))),
                                duration=duration, captured=got, re=re, sot=sot)
         with self._lock:
             self.history.append(summary)
         if self.estimator is not None:
-            data = TrialData(k, ts.copy(), qs.copy(), xs.copy(), start, target, interrupted)
-            self._estimate_futures.append((k, self._estimator_pool.submit(self.estimator.update, data)))
-        self._notify("trial", (summary, sc))
-
-    def _collect_estimates(self, block: bool):
-        """Write the estimates that are ready (all of them when ``block``), in trial order."""
-        while self._estimate_futures:
-            k, fut = self._estimate_futures[0]
-            if not block and not fut.done():
-                break
-            self._estimate_futures.pop(0)
-            try:
-                row = fut.result()
-            except Exception as exc:  # noqa: BLE001 - the estimator must not end the session
-                self._event("error", f"estimator failed on trial {k + 1}: {type(exc).__name__}: {exc}")
-                continue
-            messages = row.pop("messages", ())
-            self.estimates.append(row)
-            for message in messages:
-                self._event("estimator", message)
-            if self.writer is not None:
-                self.writer.append("estimates", trial=[k], **{c: [v] for c, v in row.items()})
-                checkpoint = getattr(self.estimator, "checkpoint", None)
-                if checkpoint is not None:
-                    for name, value in checkpoint().items():
-                        self.writer.write_fixed(name, value)
-            self._notify("estimate", (k, row))
-
-    def _finish_estimates(self):
-        try:
-            self._collect_estimates(block=True)
-        except Exception as exc:  # noqa: BLE001
-            self._event("error", f"estimates lost at the end: {exc}")
+            self.pipeline.submit(TrialData(k, ts.copy(), qs.copy(), xs.copy(), start, target, interrupted))
+        self._bus.publish(TrialFinished(summary, int(sc), true_w_hat, true_fme))

@@ -16,18 +16,60 @@ reads "running" until :meth:`SessionWriter.close` reopens the file to set the fi
 from __future__ import annotations
 
 import datetime as _dt
+import os
+import shutil
+import tempfile
+import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import h5py
 import numpy as np
 
-from core.errors import SessionFileError
+from core.errors import NotASessionFile, SessionFileError
+from sessions.file_lock import WriterLock, in_use_text
 
 FORMAT = "curriculum-console-session"
 FORMAT_VERSION = 1
+#: HDF5 format bound: objects readable by HDF5 1.10 and later (MATLAB, HDFView, Debian's tools)
+#: with SWMR. Never "latest": under HDF5 2.x that writes objects only 2.x can read.
+LIBVER = ("v110", "v110")
 MAX_CANDIDATES = 4  #: decision columns hold up to this many candidates (padded with -1 / NaN)
 STR = h5py.string_dtype()
+
+
+#: Free space (bytes) a session keeps in reserve on its disk: when a flush would leave less, the
+#: session writes that flush and stops ("interrupted"), so that closing the file cannot fail.
+RESERVE_BYTES = 16 * 2**20
+
+
+class DiskFullError(SessionFileError):
+    """The disk of a session file is (nearly) full; everything flushed so far is kept."""
+
+
+def free_bytes(path: str | Path) -> int:
+    """Free bytes for an unprivileged writer on the file system holding ``path``'s folder."""
+    return shutil.disk_usage(Path(path).parent).free
+
+
+def check_free_space(path: str | Path, needed: int) -> None:
+    """Refuse to start a session file at ``path`` when its disk has less than ``needed`` bytes
+    plus the reserve free (one line saying how much is missing)."""
+    free = free_bytes(path)
+    if free < needed + RESERVE_BYTES:
+        raise DiskFullError(f"only {free / 2**20:.0f} MiB free for {path}; the session needs about "
+                            f"{(needed + RESERVE_BYTES) / 2**20:.0f} MiB: free some space or "
+                            "choose --out on another disk")
+
+
+def row_bytes(n_joints: int, group: str) -> int:
+    """Bytes of one row of ``group`` as stored (strings counted as 64 bytes)."""
+    total = 0
+    for name, (dtype, row) in appendable(n_joints).items():
+        if name.startswith(group + "/"):
+            size = 64 if dtype is STR else np.dtype(dtype).itemsize
+            total += size * int(np.prod(row, dtype=int))
+    return total
 
 
 def appendable(n_joints: int) -> dict[str, tuple]:
@@ -63,71 +105,152 @@ def fixed(n_joints: int) -> dict[str, tuple]:
     }
 
 
+def _append_rows(ds: h5py.Dataset, n: int, data: np.ndarray) -> None:
+    """Grow the numeric dataset ``ds`` from ``n`` rows and write ``data`` (same dtype, C order)
+    into the new rows, with h5py's low-level calls (its slicing layer costs more than the write)."""
+    shape = (n + len(data), *data.shape[1:])
+    ds.id.set_extent(shape)
+    file_space = ds.id.get_space()
+    file_space.select_hyperslab((n,) + (0,) * (data.ndim - 1), data.shape)
+    ds.id.write(h5py.h5s.create_simple(data.shape), file_space, data)
+
+
 class SessionWriter:
     """Creates a session file and appends to it while the session runs.
 
     ``attrs`` are the root attributes of the contract (format ones are added here);
     ``extra_fixed`` lets a component reserve more fixed-shape datasets (path -> (dtype, shape)),
-    e.g. an estimator checkpoint, since none can be created once SWMR mode is on.
+    e.g. an estimator checkpoint, since none can be created once SWMR mode is on;
+    ``extra_appendable`` more appendable columns (path -> (dtype, shape of one row, attrs)),
+    e.g. the co-adapted filter's /estimates/params_mean with its parameter names.
     """
 
     def __init__(self, path: str | Path, attrs: dict, n_joints: int,
-                 extra_fixed: dict[str, tuple] | None = None):
+                 extra_fixed: dict[str, tuple] | None = None,
+                 extra_appendable: dict[str, tuple] | None = None):
         self.path = Path(path)
+        if not self.path.parent.is_dir():
+            raise SessionFileError(f"cannot create session file {self.path}: folder "
+                                   f"{self.path.parent} does not exist")
+        self._lock = WriterLock.acquire(self.path)  # before anything can truncate the file
         try:
-            self.f = h5py.File(self.path, "w", libver="latest")
+            self.f = h5py.File(self.path, "w", libver=LIBVER)
         except OSError as exc:
+            self._lock.release()
             raise SessionFileError(f"cannot create session file {self.path}: {exc}") from None
         f = self.f
         f.attrs["format"] = FORMAT
         f.attrs["format_version"] = FORMAT_VERSION
         f.attrs["created_utc"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
         f.attrs["status"] = "running"
+        f.attrs["session_id"] = uuid.uuid4().hex  # a resumed session passes its original's
         for key, value in attrs.items():
             f.attrs[key] = value
-        for name, (dtype, row) in appendable(n_joints).items():
+        columns = {**{k: (*v, {}) for k, v in appendable(n_joints).items()}, **(extra_appendable or {})}
+        for name, (dtype, row, ds_attrs) in columns.items():
             chunk_rows = 4096 if name.startswith("stream/") else 256
-            f.create_dataset(name, shape=(0, *row), maxshape=(None, *row), dtype=dtype,
-                             chunks=(chunk_rows, *row), fletcher32=dtype is not STR)
+            ds = f.create_dataset(name, shape=(0, *row), maxshape=(None, *row), dtype=dtype,
+                                  chunks=(chunk_rows, *row), fletcher32=dtype is not STR)
+            for key, value in ds_attrs.items():  # attributes cannot be created in SWMR mode
+                ds.attrs[key] = value
         for name, (dtype, shape) in {**fixed(n_joints), **(extra_fixed or {})}.items():
             f.create_dataset(name, shape=shape, dtype=dtype, fillvalue=np.nan)
         f.swmr_mode = True
+        # the open datasets, looked up once, and their row counts and row shapes kept here: a
+        # lookup by path, and h5py's shape property in SWMR mode, cost as much as a small write
+        self._datasets = {name: f[name] for name in columns}
+        self._rows = dict.fromkeys(self._datasets, 0)
+        self._row_shape = {name: row for name, (_, row, _) in columns.items()}
+        self._n_joints = n_joints
         self._pending: dict[str, list[np.ndarray]] = {}
+        self._pending_rows: dict[str, int] = {}
+        self._pending_fixed: dict[str, np.ndarray] = {}
 
     def append(self, group: str, **columns) -> None:
         """Queue rows for ``group`` (e.g. "trials"): one array per column, equal lengths."""
         for col, values in columns.items():
             self._pending.setdefault(f"{group}/{col}", []).append(values)
+        self._pending_rows[group] = self._pending_rows.get(group, 0) + len(next(iter(columns.values())))
 
     def write_fixed(self, name: str, value) -> None:
-        """Write a fixed-shape dataset (e.g. "calibration/Phi") in place."""
-        self.f[name][...] = value
+        """Write a fixed-shape dataset (e.g. "calibration/Phi") in place at the next flush,
+        after that flush's rows: a checkpoint on disk never runs ahead of the rows it follows."""
+        self._pending_fixed[name] = np.array(value)
 
-    def flush(self) -> None:
-        """Append every queued row and flush the file to disk."""
-        for name, parts in self._pending.items():
-            if not parts:
-                continue
-            ds = self.f[name]
-            dtype_row = ds.shape[1:]
-            rows = [np.asarray(p).reshape((-1, *dtype_row)) if ds.dtype != STR
-                    else np.asarray(p, dtype=object).reshape(-1) for p in parts]
-            data = np.concatenate(rows) if len(rows) > 1 else rows[0]
-            n = ds.shape[0]
-            ds.resize(n + len(data), axis=0)
-            ds[n:] = data
+    def _pending_bytes(self) -> int:
+        return sum(rows * row_bytes(self._n_joints, group) for group, rows in self._pending_rows.items())
+
+    def flush(self, stop_when_low: bool = True) -> None:
+        """Append every queued row and flush the file to disk, all or nothing: if anything
+        fails or is interrupted on the way, the datasets already grown are cut back and the
+        rows stay queued, so a later flush writes each row exactly once.
+
+        Free space is checked first: rows that do not fit are not written (DiskFullError);
+        when the flush leaves less than RESERVE_BYTES free, it is written and then
+        DiskFullError stops the session (unless ``stop_when_low`` is False, as when closing).
+        """
+        needed = self._pending_bytes() + 2 * 2**20  # the rows, new chunks and metadata
+        free = free_bytes(self.path)
+        if free < needed:
+            raise DiskFullError(f"the disk of {self.path} is full ({free / 2**20:.1f} MiB free); "
+                                "the session stopped; everything flushed before is kept, the "
+                                f"last {self._pending_rows.get('trials', 0)} queued trial row(s) "
+                                "did not fit")
+        grown: dict[str, int] = {}
+        try:
+            for name, parts in self._pending.items():
+                if not parts:
+                    continue
+                ds = self._datasets[name]
+                n = self._rows[name]
+                row = self._row_shape[name]
+                text = ds.dtype == STR
+                rows = [np.asarray(p, dtype=object).reshape(-1) if text
+                        else np.asarray(p).reshape((-1, *row)) for p in parts]
+                data = np.concatenate(rows) if len(rows) > 1 else rows[0]
+                grown[name] = n
+                if text:
+                    ds.resize(n + len(data), axis=0)
+                    ds[n:] = data
+                else:
+                    _append_rows(ds, n, np.ascontiguousarray(data, dtype=ds.dtype))
+                self._rows[name] = n + len(data)
+        except BaseException:
+            for name, n in grown.items():
+                self._datasets[name].id.set_extent((n, *self._row_shape[name]))
+                self._rows[name] = n
+            raise
         self._pending.clear()
+        self._pending_rows.clear()
+        for name, value in self._pending_fixed.items():
+            self.f[name][...] = value
+        self._pending_fixed.clear()
         self.f.flush()
+        if stop_when_low and free - needed < RESERVE_BYTES:
+            raise DiskFullError(f"the disk of {self.path} is nearly full ({free_bytes(self.path) / 2**20:.0f} "
+                                "MiB free); the session stopped with every completed trial kept: "
+                                "free some space, then resume it")
 
-    def close(self, status: str) -> None:
-        """Flush, close and record the final ``status`` ("completed" or "aborted")."""
+    def close(self, status: str, attrs: dict | None = None) -> None:
+        """Flush, close, record the final ``status`` ("completed", "aborted", "interrupted" or
+        "failed") and any root ``attrs`` known only now (a glove's id once it was connected),
+        and release the file's writer lock."""
         if self.f is None:
             return
-        self.flush()
-        self.f.close()
-        self.f = None
-        with h5py.File(self.path, "r+") as f:
-            f.attrs["status"] = status
+        try:
+            try:
+                self.flush(stop_when_low=False)
+            except DiskFullError:
+                pass  # the rows since the last flush do not fit; what was flushed is kept
+            self._datasets.clear()
+            self.f.close()
+            self.f = None
+            with h5py.File(self.path, "r+", locking=False) as f:
+                f.attrs["status"] = status
+                for key, value in (attrs or {}).items():
+                    f.attrs[key] = value
+        finally:
+            self._lock.release()
 
 
 @dataclass
@@ -146,21 +269,46 @@ class SessionData:
         return len(next(iter(cols.values()))) if cols else 0
 
 
+def _open_cleared_copy(path: Path) -> h5py.File:
+    """Open a killed writer's file without SWMR: a temporary copy with its write flags cleared
+    (as ``recover`` would clear them), unlinked at once (the open file keeps its data). SWMR
+    readers retry unreadable metadata for minutes, so a damaged killed file would hang them;
+    a normal reader fails at once. The original is not touched."""
+    from sessions.superblock import clear_write_flags
+
+    fd, name = tempfile.mkstemp(suffix=".h5", prefix="cc-read-")
+    os.close(fd)
+    try:
+        shutil.copyfile(path, name)
+        clear_write_flags(name)
+        return h5py.File(name, "r", locking=False)
+    finally:
+        os.unlink(name)
+
+
 def _open(path: Path) -> h5py.File:
-    """Open read-only. A file whose writer is running or was killed is marked "open for
-    write" and must be read in SWMR mode; any other file is opened normally, because SWMR
-    readers retry unreadable metadata for a long time, which would hang on a damaged file."""
+    """Open read-only. A file marked "open for write" is read in SWMR mode while its writer
+    runs (it holds the writer lock) and through a cleared copy after the writer was killed
+    (:func:`_open_cleared_copy`); any other file is opened normally."""
     if not path.exists():
         raise SessionFileError(f"session file {path} does not exist")
     try:
         return h5py.File(path, "r")
     except (OSError, RuntimeError) as exc:  # h5py raises both for damaged superblocks
         first = exc
-    if "already open for write" in str(first) or "locking" in str(first):
+    if "already open for write" in str(first) or "lock" in str(first):
+        writer = in_use_text(path)
         try:
-            return h5py.File(path, "r", swmr=True)
+            if writer is not None:
+                return h5py.File(path, "r", swmr=True)
+            return _open_cleared_copy(path)
         except (OSError, RuntimeError) as exc:
+            if writer is not None:  # created but not yet in SWMR mode: the first second of a session
+                raise SessionFileError(f"{path} is being written {writer} and cannot be read yet; "
+                                       "try again in a moment") from None
             first = exc
+        except SessionFileError as exc:  # the superblock itself is damaged
+            raise SessionFileError(f"{path} is not a readable HDF5 file: {exc}") from None
     raise SessionFileError(f"{path} is not a readable HDF5 file ({first}); it may be truncated "
                            "or overwritten, check the copy on the recording machine") from None
 
@@ -188,7 +336,7 @@ def read_session(path: str | Path) -> SessionData:
         if attrs.get("format") != FORMAT:
             if "format" not in attrs and problems:
                 raise SessionFileError(f"{path}: damaged, its format attribute cannot be read")
-            raise SessionFileError(f"{path} is HDF5 but not a Curriculum Console session file "
+            raise NotASessionFile(f"{path} is HDF5 but not a Curriculum Console session file "
                                    f"(format attribute {attrs.get('format')!r})")
         data = SessionData(path, attrs, problems=problems)
         try:
@@ -204,8 +352,35 @@ def read_session(path: str | Path) -> SessionData:
     return data
 
 
+def read_chunks(ds: h5py.Dataset) -> tuple[np.ndarray, list[tuple[int, int]]]:
+    """A dataset read chunk by chunk: (values, lost row ranges [start, stop)). Rows of a chunk
+    that fails its checksum are NaN, and an integer or boolean column with lost rows comes back
+    as float64 so that they can be (a stand-in such as -1 or 0 would read as a real value:
+    "outside a trial", "not interrupted"); strings lost are ""."""
+    if ds.chunks is None or not ds.shape:
+        return ds[()], []
+    out = np.zeros(ds.shape, dtype=object if ds.dtype == STR else ds.dtype)
+    lost = []
+    rows = ds.chunks[0]
+    for start in range(0, ds.shape[0], rows):
+        stop = min(start + rows, ds.shape[0])
+        try:
+            out[start:stop] = ds[start:stop]
+        except (OSError, RuntimeError):
+            lost.append((start, stop))
+    if lost:
+        if ds.dtype == STR:
+            fill = ""
+        else:
+            out, fill = out.astype(np.float64), np.nan
+        for start, stop in lost:
+            out[start:stop] = fill
+    return out, lost
+
+
 def _read_group(node, group: str, data: SessionData) -> None:
-    """Read one group's columns into ``data``, cutting appendable columns to equal length."""
+    """Read one group's columns into ``data``, cutting appendable columns to equal length; a
+    column with damaged chunks keeps its good ones (the lost rows are named in problems)."""
     if not isinstance(node, h5py.Group):
         return
     table = {}
@@ -213,9 +388,15 @@ def _read_group(node, group: str, data: SessionData) -> None:
         try:
             ds = node[col]
             value = ds[()]
-        except Exception as exc:  # noqa: BLE001 - report any unreadable dataset
-            data.problems.append(f"{group}/{col} cannot be read ({exc})")
-            continue
+        except Exception:  # noqa: BLE001 - a damaged chunk: keep the others
+            try:
+                value, lost = read_chunks(ds)
+            except Exception as exc:  # noqa: BLE001 - report any unreadable dataset
+                data.problems.append(f"{group}/{col} cannot be read ({exc})")
+                continue
+            ranges = ", ".join(f"{a}-{b - 1}" for a, b in lost)
+            data.problems.append(f"{group}/{col}: rows {ranges} are lost (a chunk fails its "
+                                 "checksum); the other rows are read normally")
         if ds.maxshape and ds.maxshape[0] is None:
             if ds.dtype == STR:
                 value = np.array([v.decode() if isinstance(v, bytes) else v for v in value], dtype=object)

@@ -24,11 +24,8 @@ Choices:
 """
 from __future__ import annotations
 
-import concurrent.futures as cf
 import csv
 import math
-import sys
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,12 +34,14 @@ import numpy as np
 
 from core.calibration import Mapping
 from core.errors import ConfigError
+from core.intervals import mean_ci
 from hardware.simulated import SimulatedParticipant
 from plugins import registry
 from sessions.config import resolve
 from sessions.estimation import make_estimator
 from sessions.resources import load_preset
-from sessions.simulate import build_simulated, make_curriculum
+from sessions.events import DecisionMade, LogEntry, TrialFinished
+from sessions.simulate import build_simulated, make_curriculum, make_glove
 
 SYNTHETIC = "synthetic"
 TRIALS_PER_BLOCK = 60
@@ -71,11 +70,14 @@ class RunSpec:
     plan_ahead: bool = True
     estimator: bool = True
     settings: tuple = ()  # (key, value) pairs, hashable
+    rotation_deg: float | None = None  #: a misalignment sweep's theta (``model`` is its preset)
 
     @property
     def group(self) -> str:
         """The label runs are grouped by (all but the seed)."""
         label = self.curriculum
+        if self.rotation_deg is not None:
+            label = f"theta={self.rotation_deg:g} {label}"
         if self.horizon is not None:
             label += f" P={self.horizon}"
         if self.tau is not None:
@@ -115,26 +117,14 @@ class RunResult:
     events: list = field(default_factory=list)
 
     def trials_to(self, threshold: float) -> float:
-        return trials_to_threshold(self.fme, threshold)
+        return trials_to_fme_threshold(self.fme, threshold)
 
 
-def trials_to_threshold(fme: np.ndarray, threshold: float) -> float:
-    """1-based index of the first trial whose FME is below ``threshold``; NaN if none is."""
+def trials_to_fme_threshold(fme: np.ndarray, threshold: float) -> float:
+    """1-based index of the first trial whose FME is below ``threshold``; NaN if none is (the
+    analysis's SoT criterion is :func:`sessions.analysis.stats.trials_to_sot_threshold`)."""
     below = np.flatnonzero(np.asarray(fme) < threshold)
     return float(below[0] + 1) if len(below) else math.nan
-
-
-def mean_ci(values: np.ndarray, level: float = 0.95) -> tuple[float, float]:
-    """Mean and half-width of its two-sided t interval over the first axis (NaN-free input)."""
-    from scipy import stats
-
-    values = np.asarray(values, dtype=float)
-    n = values.shape[0]
-    mean = values.mean(axis=0)
-    if n < 2:
-        return mean, np.full_like(mean, np.nan)
-    half = stats.t.ppf(0.5 + level / 2, n - 1) * values.std(axis=0, ddof=1) / np.sqrt(n)
-    return mean, half
 
 
 def real_mapping(path: str | Path) -> Mapping:
@@ -144,25 +134,19 @@ def real_mapping(path: str | Path) -> Mapping:
     is the mean of every recorded joint sample (the file does not hold the calibration data, so
     ``unit`` and ``eigenvalues`` are NaN).
     """
-    from scipy.io import loadmat
+    from hardware.errors import MatDataError
+    from hardware.public_mat import read_public_mat
 
-    path = Path(path)
-    if not path.exists():
+    if not Path(path).exists():
         raise ConfigError(f"calibration file {path} does not exist; give the path of "
                           "kamboj2024_subject01.mat (shared/data) or 'synthetic'")
     try:
-        data = loadmat(path, squeeze_me=True, struct_as_record=False)["data_save"]
-        C = np.asarray(data.C, dtype=float)
-        phi = np.asarray(data.Phi, dtype=float)
-        q = np.hstack([np.asarray(t.q, dtype=float) for t in np.ravel(data.data_all)])
-    except (KeyError, AttributeError, ValueError, NotImplementedError) as exc:
-        raise ConfigError(f"{path} is not the Kamboj et al. data (data_save with C, Phi and "
-                          f"data_all): {exc}") from None
-    if phi.shape[0] != 4 or C.shape != (2, phi.shape[1]) or q.shape[0] != phi.shape[1]:
-        raise ConfigError(f"{path}: C {C.shape}, Phi {phi.shape} and q {q.shape} do not fit together")
-    W = C @ np.linalg.pinv(phi)
+        data = read_public_mat(path)
+    except MatDataError as exc:
+        raise ConfigError(f"calibration: {exc}") from None
+    C, phi, W, q = data.C, data.phi, data.W(), data.all_q()
     n = phi.shape[1]
-    return Mapping(phi=phi, W=W, C=C, q_mean=q.mean(axis=1), unit=math.nan,
+    return Mapping(phi=phi, W=W, C=C, q_mean=q.mean(axis=0), unit=math.nan,
                    eigenvalues=np.full(n, math.nan), explained=math.nan)
 
 
@@ -189,59 +173,28 @@ def run_one(spec: RunSpec, mapping: Mapping | None = None) -> RunResult:
     estimator = make_estimator(config) if spec.estimator and uses_belief else None
     fme, planning, waited, fallback, events = [], [], [], [], []
 
-    def listen(kind, payload):
-        if kind == "trial":
-            fme.append(participant.truth()[1])
-        elif kind == "decision":
-            _, decision, planning_ms, waited_ms = payload
-            planning.append(planning_ms)
-            waited.append(waited_ms)
-            fallback.append(decision.fallback)
-        elif kind == "event":
-            events.append(payload)
+    def on_decision(event):
+        planning.append(event.planning_ms)
+        waited.append(event.waited_ms)
+        fallback.append(event.decision.fallback)
 
-    session = build_simulated(config, None, estimator=estimator, listeners=(listen,))
-    runner, participant = session.runner, session.participant
+    participant = make_glove(config)
     if mapping is not None:  # the real participant's C and Phi instead of a calibration
         participant = SimulatedParticipant(participant.preset, {"mean": mapping.q_mean}, seed=spec.seed)
-        runner.source, runner.mapping = participant, mapping
+    session = build_simulated(config, None, estimator=estimator, source=participant, mapping=mapping,
+                              subscribers=((TrialFinished, lambda e: fme.append(e.true_fme)),
+                                           (DecisionMade, on_decision),
+                                           (LogEntry, lambda e: events.append((e.t, e.kind, e.message)))))
     t0 = time.perf_counter()
-    status = runner.run()
+    status = session.runner.run()
     return RunResult(spec, np.array(fme), np.array(planning), np.array(waited),
                      np.array(fallback, dtype=bool), time.perf_counter() - t0, status, events)
 
 
-class Progress:
-    """A one-line text progress bar on a stream (stderr by default)."""
-
-    def __init__(self, total: int, stream=None, width: int = 30):
-        self.total, self.done, self.width = total, 0, width
-        self.stream = stream if stream is not None else sys.stderr
-        self.t0 = time.perf_counter()
-        self._lock = threading.Lock()
-        self._draw("")
-
-    def _draw(self, last: str):
-        frac = self.done / self.total if self.total else 1.0
-        bar = "#" * int(round(frac * self.width))
-        elapsed = time.perf_counter() - self.t0
-        eta = f", about {elapsed / self.done * (self.total - self.done):.0f} s left" if self.done else ""
-        self.stream.write(f"\r[{bar:<{self.width}}] {self.done}/{self.total} runs, "
-                          f"{elapsed:.0f} s{eta} {last}".ljust(100)[:160])
-        self.stream.flush()
-
-    def step(self, last: str = ""):
-        with self._lock:
-            self.done += 1
-            self._draw(last)
-            if self.done == self.total:
-                self.stream.write("\n")
-                self.stream.flush()
-
-
 def run_study(specs: list[RunSpec], workers: int = 0, progress: bool = True,
-              stream=None, dask: bool = False, scheduler: str | None = None) -> list[RunResult]:
-    """Run every spec, ``workers`` at a time (0 = one per core), in the order given.
+              dask: bool = False, scheduler: str | None = None) -> list[RunResult]:
+    """Run every spec, ``workers`` at a time (0 = one per core; local threads), results in
+    the order given, with a progress bar on stderr when ``progress``.
 
     Configuration mistakes surface before anything runs: every spec's configuration and
     curriculum settings are checked first (ConfigError / PluginError).
@@ -250,43 +203,33 @@ def run_study(specs: list[RunSpec], workers: int = 0, progress: bool = True,
     on the Dask cluster at that address (the ``cluster`` extra, :mod:`sessions.distributed`);
     a run depends on its spec alone, so the results are the same whatever runs them.
     """
-    import os
-
     mappings = {}
     for spec in specs:
         make_curriculum(_config(spec))
         load_preset(spec.model)
         if spec.calibration != SYNTHETIC and spec.calibration not in mappings:
             mappings[spec.calibration] = real_mapping(spec.calibration)
-    bar = Progress(len(specs), stream) if progress else None
-    if dask or scheduler:
-        from sessions.distributed import DaskExecutor
+    from sessions.distributed import make_executor
 
-        with DaskExecutor(scheduler, workers, what="study on Dask") as ex:
-            step = (lambda i, r: bar.step(f"({specs[i].group}, seed {specs[i].seed})")) if bar else None
-            return ex.map(run_one, specs, [mappings.get(s.calibration) for s in specs], on_result=step)
-    workers = workers or os.cpu_count() or 1
-    results: list[RunResult | None] = [None] * len(specs)
-    with cf.ThreadPoolExecutor(workers, thread_name_prefix="study") as pool:
-        futures = {pool.submit(run_one, s, mappings.get(s.calibration)): i for i, s in enumerate(specs)}
-        for fut in cf.as_completed(futures):
-            i = futures[fut]
-            results[i] = fut.result()
-            if bar is not None:
-                bar.step(f"({specs[i].group}, seed {specs[i].seed})")
-    return results
+    with make_executor(scheduler, workers, dask=bool(dask or scheduler), progress=progress,
+                       what="study on Dask") as ex:
+        return ex.map(run_one, specs, [mappings.get(s.calibration) for s in specs], desc="study runs")
 
 
 def build_specs(curricula, runs: int, trials: int, horizons=(4,), taus=(None,), model="default",
                 planner_model="", calibration=SYNTHETIC, seed0: int = 1, plan_ahead=True,
-                estimator=True, snmpc_settings: dict | None = None) -> list[RunSpec]:
+                estimator=True, snmpc_settings: dict | None = None,
+                rotation_deg: float | None = None) -> list[RunSpec]:
     """The study grid: every curriculum x (horizons x taus for SNMPC) x ``runs`` seeds.
 
     Seeds ``seed0 .. seed0 + runs - 1`` are shared by all groups, so group k's run with seed s
-    faces the same participant noise at the start as every other group's.
+    faces the same participant noise at the start as every other group's. ``rotation_deg``
+    labels the groups of one theta of a misalignment sweep (:func:`sweep_specs`).
     """
-    if runs < 1 or trials < 1:
-        raise ConfigError("a study needs --runs >= 1 and --trials >= 1")
+    if runs < 1:
+        raise ConfigError(f"--runs must be at least 1, got {runs}")
+    if trials < 1:
+        raise ConfigError(f"--trials must be at least 1, got {trials}")
     specs = []
     extra = tuple(sorted((snmpc_settings or {}).items()))
     for name in curricula:
@@ -294,8 +237,112 @@ def build_specs(curricula, runs: int, trials: int, horizons=(4,), taus=(None,), 
         for horizon, tau in variants:
             for seed in range(seed0, seed0 + runs):
                 specs.append(RunSpec(name, seed, trials, model, planner_model, calibration, horizon,
-                                     tau, plan_ahead, estimator, extra if name == "snmpc" else ()))
+                                     tau, plan_ahead, estimator, extra if name == "snmpc" else (),
+                                     rotation_deg))
     return specs
+
+
+# -- the misalignment sweep ---------------------------------------------------------------------
+def check_rotations(rotations) -> list[float]:
+    """The sweep's thetas (degrees) as floats; ConfigError for one outside -180..180."""
+    from core.presets import ROTATION_RANGE_DEG
+
+    lo, hi = ROTATION_RANGE_DEG
+    bad = [r for r in rotations if not (math.isfinite(r) and lo <= r <= hi)]
+    if bad:
+        raise ConfigError(f"--rotations must lie from {lo:g} to {hi:g} degrees, got "
+                          f"{', '.join(f'{r:g}' for r in bad)}")
+    if not rotations:
+        raise ConfigError("--rotations is empty; give thetas in degrees, e.g. 0,30,60,90,120")
+    return [float(r) for r in rotations]
+
+
+def rotated_preset(model: str, rotation_deg: float, folder: str | Path) -> Path:
+    """Write ``model`` with W_hat(0) = s R(rotation_deg) W into ``folder`` (s: the model's own
+    scale if it starts misaligned, else 1); returns the preset file, read back before return."""
+    from sessions.fit.preset import preset_document, write_preset
+
+    preset = load_preset(model)
+    scale = preset.initial.scale if preset.initial.w_hat is None else 1.0
+    name = f"{preset.name}-rot{rotation_deg:g}"
+    p = preset.params
+    doc = preset_document(name, [p.gamma, p.eta, p.mu, p.k_P, p.sigma_u, p.sigma_q],
+                          description=f"{preset.name} starting misaligned by {rotation_deg:g} degrees",
+                          provenance=f"{preset.name} with [initial] rotation_deg = {rotation_deg:g}, "
+                                     f"scale = {scale:g} (curriculum-console study --rotations); "
+                                     f"{preset.name}: {preset.provenance}",
+                          a=p.a, dt=p.dt, initial={"rotation_deg": float(rotation_deg), "scale": float(scale)})
+    doc["sensor"]["noise_rad"] = preset.sensor_noise_rad
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    return write_preset(folder / f"{name}.toml", doc, header=f"Derived preset of a misalignment sweep: {name}.")
+
+
+@dataclass(frozen=True)
+class SweepPoint:
+    """One theta of the sweep: its preset file, the learner's FME at the start, and the oracle
+    bound's summary rows (:func:`sessions.leverage.summary_rows`; empty without oracle)."""
+
+    rotation_deg: float
+    preset: Path
+    fme_start: float
+    oracle_rows: tuple = ()
+
+
+def sweep_table(points: list[SweepPoint], results: list[RunResult], threshold: float) -> list[dict]:
+    """One row per theta: the learner's FME at the start, the oracle bound's gain over its
+    random reference, and per curriculum group of the study its mean trials to the threshold
+    (95 % t half-width) and its gain against the study's random group at that theta."""
+    from sessions.leverage import oracle_gain
+
+    rows = []
+    summary = {row["group"]: row for row in summarize(results, threshold)}
+    for pt in points:
+        prefix = f"theta={pt.rotation_deg:g} "
+        mine = {g[len(prefix):]: row for g, row in summary.items() if g.startswith(prefix)}
+        base = mine.get("random", {}).get("trials_to_threshold_mean", math.nan)
+        row = {"theta_deg": pt.rotation_deg, "fme_start": pt.fme_start,
+               "oracle_gain": oracle_gain(list(pt.oracle_rows)) if pt.oracle_rows else math.nan}
+        for group, s in mine.items():
+            row[f"{group} trials"] = s["trials_to_threshold_mean"]
+            row[f"{group} ci95"] = s["trials_to_threshold_ci95"]
+            row[f"{group} reached"] = s["reached"]
+            if group != "random":
+                row[f"{group} gain"] = 1 - s["trials_to_threshold_mean"] / base
+        rows.append(row)
+    return rows
+
+
+def write_sweep(rows: list[dict], out_dir: str | Path, title: str = "") -> dict[str, Path]:
+    """sweep.csv (one row per theta) and sweep.png (gain against random per theta: the oracle
+    bound and each curriculum of the study)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    paths = {"sweep": out / "sweep.csv", "sweep_plot": out / "sweep.png"}
+    keys = list(dict.fromkeys(k for row in rows for k in row))
+    with open(paths["sweep"], "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
+    theta = [row["theta_deg"] for row in rows]
+    fig, ax = plt.subplots(figsize=(6.4, 3.8), dpi=120)
+    if any(math.isfinite(row["oracle_gain"]) for row in rows):
+        ax.plot(theta, [100 * row["oracle_gain"] for row in rows], "k--o", lw=1.4, label="oracle bound")
+    for i, key in enumerate(k for k in keys if k.endswith(" gain") and k != "oracle_gain"):
+        ax.plot(theta, [100 * row.get(key, math.nan) for row in rows], "-o", color=f"C{i}",
+                label=key[:-len(" gain")])
+    ax.axhline(0, color="0.5", lw=0.8)
+    ax.set(xlabel="misalignment theta of W_hat(0) (degrees)", ylabel="fewer trials than random (%)",
+           title=title or "When do curricula matter?")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(paths["sweep_plot"])
+    plt.close(fig)
+    return paths
 
 
 # -- outputs ------------------------------------------------------------------------------------
@@ -314,15 +361,15 @@ def summarize(results: list[RunResult], threshold: float = 0.2) -> list[dict]:
     for label, rs in groups(results).items():
         reached = np.array([r.trials_to(threshold) for r in rs])
         ok = reached[np.isfinite(reached)]
-        mean, half = mean_ci(ok[:, None]) if len(ok) else (np.array([np.nan]), np.array([np.nan]))
+        mean, half = mean_ci(ok)
         n = min(len(r.fme) for r in rs)
         curve = np.mean([r.fme[:n] for r in rs], axis=0)
         planning = np.concatenate([r.planning_ms for r in rs])
         waited = np.concatenate([r.waited_ms for r in rs])
         rows.append({
             "group": label, "runs": len(rs), "reached": len(ok),
-            "trials_to_threshold_mean": float(mean[0]), "trials_to_threshold_ci95": float(half[0]),
-            "mean_curve_crossing": trials_to_threshold(curve, threshold),
+            "trials_to_threshold_mean": mean, "trials_to_threshold_ci95": half,
+            "mean_curve_crossing": trials_to_fme_threshold(curve, threshold),
             "final_fme_mean": float(curve[-1]) if n else math.nan,
             "planning_ms_median": float(np.nanmedian(planning)) if np.isfinite(planning).any() else math.nan,
             "waited_under_1ms_share": float(np.mean(waited < 1.0)) if len(waited) else math.nan,

@@ -8,7 +8,9 @@ the same curriculum and estimator, on the virtual clock, without a file.
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
 
+from core.errors import ConsoleError
 from sessions import config as cfg
 from sessions.config import SessionConfig
 from sessions.estimation import make_estimator
@@ -31,3 +33,19 @@ def warm_up(config: SessionConfig) -> float:
 def warm_up_curriculum(name: str) -> float:
     """Warm up with the default configuration and curriculum ``name``."""
     return warm_up(cfg.resolve({"session.curriculum": name}, source="warm-up"))
+
+
+def warm_up_curricula(names) -> Iterator[str]:
+    """Warm up each curriculum of ``names`` in turn, yielding a progress line before each;
+    returns (as the generator's value) ``(seconds, skipped)``, ``skipped`` holding "name: why"
+    for curricula whose tiny session could not be built with default settings (they compile
+    at first use). Anything but our own errors propagates: it is a bug to report."""
+    t0 = time.perf_counter()
+    skipped = []
+    for name in names:
+        yield f"Preparing the numerical kernels (numba) for curriculum '{name}'..."
+        try:
+            warm_up_curriculum(name)
+        except ConsoleError as exc:
+            skipped.append(f"{name}: {exc}")
+    return time.perf_counter() - t0, skipped

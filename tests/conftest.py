@@ -1,12 +1,69 @@
 """Shared fixtures: the real participant's data and small synthetic mappings."""
 from __future__ import annotations
 
+import os
+import shutil
+import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from hardware.lsl_config import write_machine_config
+
+# Every LSL outlet, inlet and resolver of the tests (and of their subprocesses) stays on this
+# machine: the machine-scope configuration is in force before anything can import pylsl.
+write_machine_config()
+
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "kamboj2024_subject01.mat"
+
+
+ROOT = Path(__file__).resolve().parents[1]
+GIT_STATUS = pytest.StashKey[str]()
+
+
+def git_status() -> str | None:
+    """``git status --porcelain`` of the checkout (None outside a git checkout)."""
+    if shutil.which("git") is None or not (ROOT / ".git").exists():
+        return None
+    return subprocess.run(["git", "status", "--porcelain"], cwd=ROOT, capture_output=True, text=True).stdout
+
+
+def pytest_sessionstart(session):
+    session.config.stash[GIT_STATUS] = git_status()
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """The whole suite leaves the repository as it found it: no test writes into the checkout."""
+    before = session.config.stash.get(GIT_STATUS, None)
+    after = git_status()
+    if before is not None and after != before:
+        changed = sorted(set(after.splitlines()) ^ set(before.splitlines()))
+        session.config.get_terminal_writer().line(
+            "FAILED: the tests changed the repository (git status): " + "; ".join(changed), red=True)
+        session.exitstatus = 1
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _log_folder(tmp_path_factory):
+    """The console's log file goes into a temporary folder, never into the real home (and the
+    subprocesses the tests start inherit it)."""
+    from console.log_file import LOG_DIR_ENV
+
+    os.environ[LOG_DIR_ENV] = str(tmp_path_factory.mktemp("logs"))
+    yield
+
+
+def trials_written(path) -> int:
+    """Trials a running writer's session file holds so far; 0 before it exists or can be read
+    (the writer creates the file, then switches it to SWMR mode)."""
+    from core.errors import SessionFileError
+    from sessions.session_file import read_session
+
+    try:
+        return read_session(path).rows("trials") if Path(path).exists() else 0
+    except SessionFileError:
+        return 0
 
 
 @pytest.fixture(scope="session")

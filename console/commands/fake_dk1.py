@@ -58,11 +58,11 @@ def run(args) -> int:
     fake = FakeDK1(generator, rate_hz=args.rate, faults=faults, seed=args.seed,
                    link_path=args.link, streaming=not args.poll_only)
     path = fake.start()
-    print(path, flush=True)
-    print(f"fake DK1 {fake.device_id} on {path} ({fake.pty_name}); Ctrl-C stops it",
-          file=sys.stderr, flush=True)
-    next_status = time.monotonic() + args.status_every
-    try:
+    try:  # from here on Ctrl-C stops the fake cleanly, also while the first lines are printed
+        print(path, flush=True)
+        print(f"fake DK1 {fake.device_id} on {path} ({fake.pty_name}); Ctrl-C stops it",
+              file=sys.stderr, flush=True)
+        next_status = time.monotonic() + args.status_every
         while fake.failure is None:
             time.sleep(0.2)
             if args.status_every > 0 and time.monotonic() >= next_status:

@@ -22,7 +22,8 @@ def add_parser(sub):
     p.add_argument("--warmup-trials", type=int, default=60,
                    help="trials the learner practises before the analysed one (default 60)")
     p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--out", default="docs/filter_comparison.png", help="figure to write (.png)")
+    p.add_argument("--out", default="filter_comparison.png",
+                   help="figure to write (.png; default filter_comparison.png in the current folder)")
     p.set_defaults(run=run)
 
 
@@ -46,7 +47,7 @@ def learner_after(preset, mapping, trials, seed):
     from core.rollout import synergy_trial
 
     rng = np.random.default_rng(seed)
-    w = np.array(preset.w_hat0, dtype=float)
+    w = preset.w_hat0(mapping.W)
     x = np.array([2.5, 2.5])
     xs = np.empty((3001, 2))
     p = preset.params.as_array()

@@ -47,6 +47,7 @@ def add_parser(sub):
                                    "extra; runs on Dask when the cluster extra is installed.")
     p.add_argument("files", nargs="*", metavar="FILE", help="session files (.h5) and/or the public .mat data")
     p.add_argument("--out", required=True, help="preset file to write (.toml)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --out file")
     p.add_argument("--name", help="preset name (default fit-<participant>, or fit-mean)")
     p.add_argument("--runs", type=int, default=10, help="independent NSGA-II runs per participant (default 10)")
     p.add_argument("--generations", default="250,250",
@@ -89,6 +90,8 @@ def run(args) -> int:
 
     from sessions.fit.run import fit_files, mean_of_presets
 
+    if Path(args.out).exists() and not args.force:
+        raise ConfigError(f"{args.out} exists; choose another --out or pass --force to overwrite it")
     if args.mean_of:
         if args.files:
             raise ConfigError("give either FILES to fit or --mean-of PRESETS, not both")
@@ -142,6 +145,6 @@ def run(args) -> int:
                   f"+- {cs[1]:.4f}, f_TE {c[2]:.2f} +- {cs[2]:.2f}")
         print(f"  wrote {f.path}")
     if report.mean_path is not None:
-        print(f"mean model: " + ", ".join(f"{k} {x:.6g}" for k, x in zip(NAMES, report.mean_params)))
+        print("mean model: " + ", ".join(f"{k} {x:.6g}" for k, x in zip(NAMES, report.mean_params)))
         print(f"wrote {report.mean_path}")
     return 0

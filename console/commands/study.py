@@ -42,6 +42,11 @@ def add_parser(sub):
                    help="SNMPC plans after each trial ends, as in the paper (default: plans ahead)")
     p.add_argument("--no-estimator", action="store_true",
                    help="run SNMPC without the particle filter (on its open-loop belief)")
+    p.add_argument("--rotations", metavar="THETAS",
+                   help="misalignment sweep: for each theta (degrees, -180..180, comma-separated) the "
+                        "--model learner starting at W_hat(0) = s R(theta) W, with the oracle bound "
+                        "(see the leverage command) beside the curricula; writes sweep.csv and sweep.png")
+    p.add_argument("--no-oracle", action="store_true", help="with --rotations: skip the oracle bound")
     p.add_argument("--threshold", type=float, default=0.2, help="FME threshold (default 0.2)")
     p.add_argument("--workers", type=int, default=0, help="parallel runs (default: one per core)")
     p.add_argument("--dask", action="store_true",
@@ -55,7 +60,9 @@ def add_parser(sub):
 
 def run(args) -> int:
     from plugins import registry
-    from sessions.study import build_specs, run_study, write_outputs
+    from sessions.resources import load_preset
+    from sessions.study import (build_specs, check_rotations, rotated_preset, run_study, sweep_table,
+                                write_outputs, write_sweep)
 
     curricula = _list("curricula", str.strip)(args.curricula)
     known = registry.available()
@@ -70,11 +77,18 @@ def run(args) -> int:
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out} is a file; give a folder")
     settings = {"samples": args.samples} if args.samples is not None else {}
-    specs = build_specs(curricula, args.runs, args.trials, horizons=horizons, taus=taus,
-                        model=args.model, planner_model=args.planner_model,
-                        calibration=args.calibration, seed0=args.seed,
-                        plan_ahead=not args.after_trial, estimator=not args.no_estimator,
-                        snmpc_settings=settings)
+    rotations = check_rotations(_list("rotations", float)(args.rotations)) if args.rotations else [None]
+    load_preset(args.model)  # an unknown preset is one line before anything is written
+    specs, points = [], []
+    for theta in rotations:
+        model = args.model if theta is None else str(rotated_preset(args.model, theta, out / "presets"))
+        specs += build_specs(curricula, args.runs, args.trials, horizons=horizons, taus=taus,
+                             model=model, planner_model=args.planner_model,
+                             calibration=args.calibration, seed0=args.seed,
+                             plan_ahead=not args.after_trial, estimator=not args.no_estimator,
+                             snmpc_settings=settings, rotation_deg=theta)
+        if theta is not None:
+            points.append(_oracle_point(theta, model, args))
     results = run_study(specs, workers=args.workers, progress=not args.quiet, dask=args.dask,
                         scheduler=args.scheduler)
     title = f"participant '{args.model}'" + (f", planner '{args.planner_model}'" if args.planner_model else "")
@@ -85,6 +99,33 @@ def run(args) -> int:
         print(f"{row['group']:<28} trials to FME {args.threshold:g}: "
               f"{row['trials_to_threshold_mean']:.1f} +- {row['trials_to_threshold_ci95']:.1f} "
               f"({row['reached']}/{row['runs']} reached), final FME {row['final_fme_mean']:.3f}")
-    print(f"wrote {paths['runs']}, {paths['summary']}, {paths['plot']}")
+    if points:
+        table = sweep_table(points, results, args.threshold)
+        paths.update(write_sweep(table, out, f"When do curricula matter? participant '{args.model}'"))
+        _print_sweep(table)
+    print(f"wrote {', '.join(str(p) for p in paths.values())}")
     failed = [r for r in results if r.status != "completed"]
     return 1 if failed else 0
+
+
+def _oracle_point(theta: float, model: str, args):
+    """The sweep point of one theta, with the oracle bound unless --no-oracle."""
+    from sessions.leverage import learner_for, run_leverage, summary_rows
+    from sessions.study import SweepPoint
+
+    learner = learner_for(model, args.calibration, args.seed)
+    rows = ()
+    if not args.no_oracle:
+        if not args.quiet:
+            print(f"theta = {theta:g}: the oracle bound over {args.runs} runs ...", flush=True)
+        rows = tuple(summary_rows(run_leverage(learner, args.runs, args.trials, args.threshold,
+                                               seed0=args.seed, workers=args.workers), args.trials))
+    return SweepPoint(theta, Path(model), learner.fme(learner.w_hat0), rows)
+
+
+def _print_sweep(table: list[dict]) -> None:
+    gains = [k for k in dict.fromkeys(k for row in table for k in row) if k.endswith(" gain") and k != "oracle_gain"]
+    print(f"{'theta':>6} {'FME(0)':>7} {'oracle':>8} " + " ".join(f"{g[:-5]:>14}" for g in gains))
+    for row in table:
+        print(f"{row['theta_deg']:6g} {row['fme_start']:7.3f} {row['oracle_gain']:+8.1%} "
+              + " ".join(f"{row.get(g, float('nan')):+14.1%}" for g in gains))

@@ -1,67 +1,52 @@
 """Carrying the session runner's news into the GUI thread.
 
-The runner calls its listeners from its own thread, and Qt widgets may only be touched from
-the GUI thread. :class:`RunnerBridge` lives in the GUI thread and re-emits every listener
-call as a Qt signal; connected with ``Qt.QueuedConnection`` to slots of GUI objects, each one
-is delivered by the GUI event loop. :class:`SessionThread` runs ``runner.run()`` in a plain
-Python thread and reports how it ended through the same bridge.
+The runner publishes typed events (:mod:`sessions.events`) from its own thread, and Qt widgets
+may only be touched from the GUI thread. :class:`RunnerBridge` lives in the GUI thread,
+subscribes to every event of the runner and re-emits each through one generic signal, queued,
+so that the GUI event loop delivers it to the GUI's own subscribers
+(``bridge.subscribe(EventType, slot)``, the same API as the runner's). A new live view is then
+one class that subscribes. :class:`SessionThread` runs ``runner.run()`` in a plain Python
+thread and reports how it ended through the same bridge.
 """
 from __future__ import annotations
 
 import threading
 import traceback
-from dataclasses import dataclass
+from typing import Callable
 
-import numpy as np
-from PySide6.QtCore import QObject, Signal
+from PySide6.QtCore import QObject, Qt, Signal
 
-from core.curriculum import TrialSummary
 from core.errors import ConsoleError
-
-
-@dataclass(frozen=True)
-class TrialNews:
-    """A finished training trial for the GUI: the runner's summary and score, plus the
-    simulated participant's true skill right after it (None with a real glove)."""
-
-    summary: TrialSummary
-    score: int
-    true_fme: float | None = None
-    true_w_hat: np.ndarray | None = None
+from sessions.events import SessionEvent
 
 
 class RunnerBridge(QObject):
-    """Qt signals for a runner's listener calls (payloads as documented in
-    :class:`sessions.runner.SessionRunner`), plus the end of ``run``.
+    """Every event of ``runner`` (any object with ``subscribe``, e.g. a SessionRunner) as the
+    ``news`` signal, delivered in the GUI thread to the slots given to :meth:`subscribe`; plus
+    the end of ``run`` (``finished``, ``failed``)."""
 
-    ``truth`` is the glove source's ``truth()`` when it has one (the simulated participant);
-    it is called in the runner thread right after each trial, where the participant's state
-    belongs to that trial, and travels with the trial's news.
-    """
+    news = Signal(object)      # a sessions.events.SessionEvent
+    finished = Signal(str)     # "completed" or "aborted"
+    failed = Signal(str)       # an error that ended the session, as one line
 
-    phase = Signal(str)
-    trial = Signal(object)        # TrialNews
-    estimate = Signal(object)     # (k, row dict)
-    event = Signal(object)        # (t, kind, message)
-    calibration = Signal(object)  # core.calibration.Mapping
-    decision = Signal(object)     # (k, Decision, planning_ms, waited_ms)
-    finished = Signal(str)        # "completed" or "aborted"
-    failed = Signal(str)          # an error that ended the session, as one line
-
-    def __init__(self, truth=None, parent=None):
+    def __init__(self, runner=None, parent=None):
         super().__init__(parent)
-        self._truth = truth
+        self._slots: list[tuple[type, Callable]] = []
+        self.news.connect(self._deliver, Qt.QueuedConnection)
+        if runner is not None:
+            runner.subscribe(SessionEvent, self.news.emit)  # runs in the runner thread: only emits
 
-    def listener(self, kind: str, payload) -> None:
-        """The runner's listener; runs in the runner thread and only emits."""
-        if kind == "trial":
-            summary, score = payload
-            fme = w_hat = None
-            if self._truth is not None:
-                w_hat, fme = self._truth()
-            self.trial.emit(TrialNews(summary, int(score), fme, w_hat))
-        elif kind in ("phase", "estimate", "event", "calibration", "decision"):
-            getattr(self, kind).emit(payload)
+    def subscribe(self, kind: type[SessionEvent], slot: Callable) -> None:
+        """Call ``slot(event)`` in the GUI thread for every event that is a ``kind``."""
+        self._slots.append((kind, slot))
+
+    def _deliver(self, event: SessionEvent) -> None:
+        for kind, slot in list(self._slots):
+            if isinstance(event, kind):
+                try:
+                    slot(event)
+                except Exception:  # noqa: BLE001 - one broken view must not starve the others
+                    traceback.print_exc()
 
 
 class SessionThread:

@@ -127,18 +127,29 @@ class ParticipantWindow(QWidget):
         layout.addWidget(self.view)
         self.resize(720, 720)
 
-    def show_on(self, screen, full_screen: bool = True) -> None:
-        """Show on ``screen`` (a QScreen), full screen unless told otherwise."""
+    def show_on(self, screen, full_screen: bool = True, beside: bool = False) -> None:
+        """Show on ``screen`` (a QScreen), full screen unless told otherwise. ``beside``: the
+        screen is the console's too, so the window takes its right half (the console's
+        controls are on its left) and is never full screen."""
         self.setScreen(screen)
-        self.setGeometry(screen.availableGeometry())
-        if full_screen:
+        self.setGeometry(self._normal_geometry(screen, beside))
+        if full_screen and not beside:
             self.showFullScreen()
         else:
             self.show()
         self.raise_()
 
+    @staticmethod
+    def _normal_geometry(screen, beside: bool):
+        area = screen.availableGeometry()
+        if beside:
+            half = area.width() // 2
+            return area.adjusted(area.width() - half, 0, 0, 0)
+        return area
+
     def keyPressEvent(self, event):  # noqa: N802 - Qt API
         if event.key() == Qt.Key_Escape and self.isFullScreen():
             self.showNormal()
+            self.setGeometry(self._normal_geometry(self.screen(), beside=True))  # uncover the console
         else:
             super().keyPressEvent(event)

@@ -1,6 +1,8 @@
 """Live skill plots (pyqtgraph), updated once per trial, and the same plots for a saved file.
 
-Five plots: the FME estimate with its 90 % band (and the simulated participant's true FME);
+Five plots: the FME estimate with its 90 % band (and the simulated participant's true FME),
+with a co-adapted filter (``[estimator] coadapt``) the posterior of the participant's learning
+rate gamma beside it (mean and 90 % band per trial);
 the estimated W_hat entries that drive the cursor (mean +- sd of the particle cloud, per
 trial; true values when simulated); RE per trial with its running mean; SoT per trial with the
 running mean of each trial's target pair (the quantity the heuristic curriculum ranks); the
@@ -11,9 +13,12 @@ fills it from the file (:meth:`SkillSeries.from_session`), and :meth:`LivePlots.
 it into plot data, so the two paths draw the same thing.
 
 Cost: a trial brings three pieces of news (trial, decision, estimate) within a few tens of
-milliseconds; they are coalesced into one redraw (``COALESCE_MS`` later), and the plots are
-drawn without antialiasing (:func:`console.gui.app.make_app`), which keeps a redraw and repaint
-of a full 480-trial session near 40 ms on the GUI thread instead of about 150 ms.
+milliseconds; they are coalesced (``COALESCE_MS`` later), and the plots are drawn without
+antialiasing (:func:`console.gui.app.make_app`), which keeps a redraw and repaint of a full
+480-trial session near 40 ms on the GUI thread instead of about 150 ms. During a session that
+redraw is staged: one plot per ``STAGE_MS`` (a display frame), so that the game view, painted
+by the same thread at 60 Hz, never waits for more than one plot's update (issue 14). A review
+and the end of a session draw everything at once (:meth:`LivePlots.flush`).
 """
 from __future__ import annotations
 
@@ -23,12 +28,17 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import Qt, QTimer
 
-from core.game import TARGETS, target_index
+from core.filter.coadapt import PARAM_NAMES
+from core.game import TARGETS
+from sessions.completed_trials import completed_trials
+
+GAMMA = PARAM_NAMES.index("gamma")  #: column of gamma in /estimates/params_*
 
 #: The W_hat entries that carry the cursor axes (W = [[0,1,0,0],[0,0,1,0]] after calibration).
 CURSOR_ENTRIES = ((0, 1), (1, 2))
 COLORS = ("#1f77b4", "#d62728")
 COALESCE_MS = 40  #: news of one trial arriving within this is drawn once
+STAGE_MS = 16  #: during a session, one plot is redrawn per this interval (about a frame)
 TRUE = "#ff7f0e"
 
 
@@ -55,9 +65,14 @@ class SkillSeries:
     fme_hi: list = field(default_factory=list)
     w_mean: list = field(default_factory=list)
     w_std: list = field(default_factory=list)
+    gamma_k: list = field(default_factory=list)  # trials whose estimate has a parameter posterior
+    gamma_mean: list = field(default_factory=list)
+    gamma_lo: list = field(default_factory=list)
+    gamma_hi: list = field(default_factory=list)
     decision: tuple | None = None  # (k, chosen, candidates, probabilities, q_values, planning_ms)
 
     def add_trial(self, news) -> None:
+        """A finished trial (a :class:`sessions.events.TrialFinished`)."""
         s = news.summary
         self.k.append(s.index)
         self.re.append(s.re)
@@ -75,6 +90,11 @@ class SkillSeries:
         self.fme_hi.append(row["fme_hi"])
         self.w_mean.append(np.asarray(row["w_hat_mean"]))
         self.w_std.append(np.asarray(row.get("w_hat_std", np.full((2, 4), np.nan))))
+        if "params_mean" in row:  # a co-adapted filter's estimate
+            self.gamma_k.append(k)
+            self.gamma_mean.append(float(row["params_mean"][GAMMA]))
+            self.gamma_lo.append(float(row["params_lo"][GAMMA]))
+            self.gamma_hi.append(float(row["params_hi"][GAMMA]))
 
     def set_decision(self, k, decision, planning_ms) -> None:
         self.decision = (k, decision.chosen, tuple(decision.candidates), tuple(decision.probabilities),
@@ -95,15 +115,11 @@ class SkillSeries:
         """The series of a :class:`sessions.session_file.SessionData` (interrupted trials,
         which the runner repeats, are left out as in the live view)."""
         series = cls()
-        trials = data.tables.get("trials", {})
-        if trials:
-            done = trials["interrupted"] == 0
-            for k, (start, target, re, sot) in enumerate(zip(
-                    trials["start"][done], trials["target"][done], trials["re"][done], trials["sot"][done])):
-                series.k.append(k)
-                series.re.append(float(re))
-                series.sot.append(float(sot))
-                series.pair.append((target_index(start), target_index(target)))
+        for trial in completed_trials(data, samples=False)[0]:
+            series.k.append(trial.order)
+            series.re.append(trial.re)
+            series.sot.append(trial.sot)
+            series.pair.append((trial.start, trial.target))
         truth = data.tables.get("truth", {})
         for k, (fme, w_hat) in enumerate(zip(truth.get("fme", []), truth.get("w_hat", []))):
             series.true_k.append(k)
@@ -113,7 +129,8 @@ class SkillSeries:
         for i, k in enumerate(est.get("trial", [])):
             series.add_estimate(int(k), {c: v[i] for c, v in est.items() if c != "trial"})
         dec = data.tables.get("decisions", {})
-        if len(dec.get("trial", [])):
+        needed = ("trial", "chosen", "candidates", "probabilities", "q_values", "planning_ms")
+        if all(c in dec for c in needed) and len(dec["trial"]):
             cand = dec["candidates"][-1]
             m = int((cand >= 0).sum())
             series.decision = (int(dec["trial"][-1]), int(dec["chosen"][-1]), tuple(int(c) for c in cand[:m]),
@@ -160,6 +177,7 @@ class LivePlots(pg.GraphicsLayoutWidget):
             self.w_true.append(self.w_plot.plot(pen=pg.mkPen(color, width=1, style=Qt.DashLine),
                                                 name=f"true [{i},{j}]"))
         self.w_plot.setLabel("bottom", "trial")
+        self.gamma_plot = None  # beside the FME plot once an estimate has a parameter posterior
         self.no_estimator = []
         if not estimator:
             for plot in (self.fme_plot, self.w_plot):
@@ -200,21 +218,25 @@ class LivePlots(pg.GraphicsLayoutWidget):
         self._coalesce = QTimer(self)
         self._coalesce.setSingleShot(True)
         self._coalesce.setInterval(COALESCE_MS)
-        self._coalesce.timeout.connect(self.flush)
+        self._coalesce.timeout.connect(self._stage)
+        self._staged: list = []  # the plot updates still to draw, one per STAGE_MS
+        self._stager = QTimer(self)
+        self._stager.setInterval(STAGE_MS)
+        self._stager.timeout.connect(self._draw_next)
 
     # -- feeding ------------------------------------------------------------------------------
     def add_trial(self, news) -> None:
         self.series.add_trial(news)
         self._later("series")
 
-    def add_estimate(self, estimate) -> None:
-        k, row = estimate
-        self.series.add_estimate(k, row)
+    def add_estimate(self, event) -> None:
+        """A :class:`sessions.events.EstimateReady`."""
+        self.series.add_estimate(event.trial, event.row)
         self._later("series")
 
-    def show_decision(self, news) -> None:
-        k, decision, planning_ms, _waited = news
-        self.series.set_decision(k, decision, planning_ms)
+    def show_decision(self, event) -> None:
+        """A :class:`sessions.events.DecisionMade`."""
+        self.series.set_decision(event.trial, event.decision, event.planning_ms)
         self._later("decision")
 
     def _later(self, what: str) -> None:
@@ -222,14 +244,36 @@ class LivePlots(pg.GraphicsLayoutWidget):
         if not self._coalesce.isActive():
             self._coalesce.start()
 
-    def flush(self) -> None:
-        """Draw the news not drawn yet (the coalescing timer calls it; so does the end)."""
-        self._coalesce.stop()
+    def _parts(self, dirty) -> list:
+        """The drawing steps of the ``dirty`` news, one plot each."""
+        return ([self._draw_fme, self._draw_w, self._draw_re, self._draw_sot] if "series" in dirty else []) \
+            + ([self.redraw_decision] if "decision" in dirty else [])
+
+    def _stage(self) -> None:
+        """The coalesced news of a trial, drawn one plot per STAGE_MS (the live path)."""
         dirty, self._dirty = self._dirty, set()
-        if "series" in dirty:
-            self.redraw()
-        if "decision" in dirty:
-            self.redraw_decision()
+        for part in self._parts(dirty):
+            if part not in self._staged:
+                self._staged.append(part)
+        if self._staged and not self._stager.isActive():
+            self._draw_next()
+            self._stager.start()
+
+    def _draw_next(self) -> None:
+        if self._staged:
+            self._staged.pop(0)()
+        if not self._staged:
+            self._stager.stop()
+
+    def flush(self) -> None:
+        """Draw every piece of news not drawn yet, now (the end of a session)."""
+        self._coalesce.stop()
+        self._stager.stop()
+        dirty, self._dirty = self._dirty, set()
+        parts = self._staged + [p for p in self._parts(dirty) if p not in self._staged]
+        self._staged = []
+        for part in parts:
+            part()
 
     def show_series(self, series: SkillSeries) -> None:
         """Replace everything by ``series`` (a review of a file)."""
@@ -241,27 +285,65 @@ class LivePlots(pg.GraphicsLayoutWidget):
 
     # -- drawing ------------------------------------------------------------------------------
     def redraw(self) -> None:
+        """Every series plot from :attr:`series`."""
+        self._draw_fme()
+        self._draw_w()
+        self._draw_re()
+        self._draw_sot()
+
+    def _draw_re(self) -> None:
         s = self.series
         k = np.asarray(s.k, dtype=float)
         self.re_points.setData(k, np.asarray(s.re))
         if len(k):
             self.re_mean.setData(k, np.cumsum(s.re) / np.arange(1, len(k) + 1))
+
+    def _draw_sot(self) -> None:
+        s = self.series
+        k = np.asarray(s.k, dtype=float)
+        if len(k):
             self.sot_pair.setData(k, s.sot_pair_mean())
         self.sot_points.setData(k, np.asarray(s.sot))
-        tk = np.asarray(s.true_k, dtype=float)
-        self.fme_true.setData(tk, np.asarray(s.true_fme))
-        for line, (i, j) in zip(self.w_true, CURSOR_ENTRIES):
-            line.setData(tk, np.array([w[i, j] for w in s.true_w_hat]))
+
+    def _draw_fme(self) -> None:
+        s = self.series
+        self.fme_true.setData(np.asarray(s.true_k, dtype=float), np.asarray(s.true_fme))
         ek = np.asarray(s.est_k, dtype=float)
         self.fme_mean.setData(ek, np.asarray(s.fme_mean))
         self.fme_lo.setData(ek, np.asarray(s.fme_lo))
         self.fme_hi.setData(ek, np.asarray(s.fme_hi))
+
+    def _draw_w(self) -> None:
+        s = self.series
+        tk = np.asarray(s.true_k, dtype=float)
+        for line, (i, j) in zip(self.w_true, CURSOR_ENTRIES):
+            line.setData(tk, np.array([w[i, j] for w in s.true_w_hat]))
+        ek = np.asarray(s.est_k, dtype=float)
         for line, err, (i, j) in zip(self.w_mean, self.w_err, CURSOR_ENTRIES):
             mean = np.array([w[i, j] for w in s.w_mean])
             sd = np.array([w[i, j] for w in s.w_std])
             line.setData(ek, mean)
             ok = np.isfinite(sd)
             err.setData(x=ek[ok], y=mean[ok], height=2 * sd[ok])
+        if s.gamma_k:
+            if self.gamma_plot is None:
+                self._add_gamma_plot()
+            gk = np.asarray(s.gamma_k, dtype=float)
+            self.gamma_mean.setData(gk, np.asarray(s.gamma_mean))
+            self.gamma_lo.setData(gk, np.asarray(s.gamma_lo))
+            self.gamma_hi.setData(gk, np.asarray(s.gamma_hi))
+
+    def _add_gamma_plot(self) -> None:
+        """The co-adapted filter's learning rate: posterior mean of gamma and its 90 % band."""
+        self.gamma_plot = self.addPlot(row=0, col=2, title="Learner: gamma posterior (90 % band)")
+        self.gamma_plot.addLegend(offset=(-5, 5))
+        self.gamma_lo, self.gamma_hi, fill = _band(COLORS[0])
+        for item in (self.gamma_lo, self.gamma_hi, fill):
+            self.gamma_plot.addItem(item)
+        self.gamma_mean = self.gamma_plot.plot(pen=pg.mkPen(COLORS[0], width=2), name="gamma, mean")
+        self.gamma_plot.setLabel("bottom", "trial")
+        self.gamma_plot.setLabel("left", "gamma (1/s per (rad/s)^2)")
+        self.gamma_plot.getAxis("left").enableAutoSIPrefix(False)
 
     def redraw_decision(self) -> None:
         for text in self.decision_labels:

@@ -4,11 +4,12 @@ Works on any file :func:`sessions.session_file.read_session` can read, also one 
 crash (its problems are listed). Trials are the completed ones, numbered as in the session
 (an interrupted attempt, which the runner repeats, is left out). The "Block" tab draws every
 trajectory of one block on the grid, coloured by target, like the paper's gameplay-trajectory
-figure; the "Skill" tab shows the live session's plots for the whole file.
+figure; the "Skill" tab shows the live session's plots for the whole file. "Save report..."
+writes the file's HTML report (:mod:`sessions.session_report`) into a chosen folder, in a
+worker thread so the window stays responsive.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -18,53 +19,14 @@ from PySide6.QtWidgets import (QComboBox, QFileDialog, QHBoxLayout, QLabel, QMai
                                QPushButton, QSpinBox, QTabWidget, QVBoxLayout, QWidget)
 
 from core.errors import SessionFileError
-from core.game import HALF_SQUARE, TARGETS, TIMEOUT_S, WINDOW, target_index
+from core.game import HALF_SQUARE, TARGETS, TIMEOUT_S, WINDOW
 from console.gui.plots import LivePlots, SkillSeries, target_name
+from console.gui.workers import run_in_worker
+from sessions.completed_trials import CompletedTrial, completed_trials
 from sessions.session_file import read_session
+from sessions.session_report import write_report
 
 TARGET_COLORS = ("#1f77b4", "#2ca02c", "#9467bd", "#d62728")
-
-
-@dataclass(frozen=True)
-class ReviewTrial:
-    """One completed trial as the review shows it. ``path`` (T, 2) cursor samples."""
-
-    k: int
-    block: int
-    start: int
-    target: int
-    duration: float
-    captured: bool
-    re: float
-    sot: float
-    score: int
-    path: np.ndarray
-
-
-def review_trials(data) -> list[ReviewTrial]:
-    """The completed trials of a :class:`sessions.session_file.SessionData` with their paths
-    (the stream samples of trial k from the completed attempt's start on)."""
-    trials = data.tables.get("trials", {})
-    stream = data.tables.get("stream", {})
-    if not trials:
-        return []
-    st_trial = stream.get("trial", np.zeros(0, dtype=int))
-    st_t = stream.get("t", np.zeros(0))
-    st_x = stream.get("x", np.zeros((0, 2)))
-    out = []
-    k = 0
-    for i in range(data.rows("trials")):
-        if trials["interrupted"][i]:
-            continue
-        t0 = trials["t_start"][i]
-        mask = (st_trial == k) & (st_t >= t0 - 1e-9)
-        out.append(ReviewTrial(k=k, block=int(trials["block"][i]), start=target_index(trials["start"][i]),
-                               target=target_index(trials["target"][i]),
-                               duration=float(trials["duration"][i]), captured=bool(trials["captured"][i]),
-                               re=float(trials["re"][i]), sot=float(trials["sot"][i]),
-                               score=int(trials["score"][i]), path=st_x[mask]))
-        k += 1
-    return out
 
 
 def _grid_plot() -> pg.PlotWidget:
@@ -93,12 +55,19 @@ class ReviewWindow(QMainWindow):
         super().__init__(parent)
         self.setWindowTitle("Curriculum Console: review")
         self.data = None
-        self.trials: list[ReviewTrial] = []
+        self.trials: list[CompletedTrial] = []
         self.header = QLabel("Open a session file to review it.")
         self.header.setWordWrap(True)
         self.header.setTextInteractionFlags(Qt.TextSelectableByMouse)
         open_button = QPushButton("Open session file...")
         open_button.clicked.connect(self._browse)
+        self.report_button = QPushButton("Save report...")
+        self.report_button.setToolTip("write an HTML page with figures a reviewer can read in any browser")
+        self.report_button.setEnabled(False)
+        self.report_button.clicked.connect(self._choose_report_folder)
+        self.report_status = QLabel()
+        self.report_status.setTextInteractionFlags(Qt.TextSelectableByMouse)
+        self.path: Path | None = None
 
         # trial by trial
         self.trial_spin = QSpinBox()
@@ -157,7 +126,9 @@ class ReviewWindow(QMainWindow):
         top = QHBoxLayout()
         top.addWidget(self.header, 1)
         top.addWidget(open_button)
+        top.addWidget(self.report_button)
         layout.addLayout(top)
+        layout.addWidget(self.report_status)
         layout.addWidget(self.tabs, 1)
         self.setCentralWidget(central)
         self.resize(1100, 760)
@@ -174,14 +145,23 @@ class ReviewWindow(QMainWindow):
         review shown before stays."""
         try:
             data = read_session(path)
+            trials, notes = completed_trials(data)
+            series = SkillSeries.from_session(data)
         except SessionFileError as exc:
             self.header.setStyleSheet("color: #b00000; font-weight: bold")
             self.header.setText(str(exc))
             return False
+        except Exception as exc:  # noqa: BLE001 - a damaged file is named, the review stays
+            self.header.setStyleSheet("color: #b00000; font-weight: bold")
+            self.header.setText(f"{Path(path).name} cannot be shown ({type(exc).__name__}: {exc}); "
+                                "`curriculum-console inspect` lists what it holds.")
+            return False
         self.data = data
-        self.trials = review_trials(data)
+        self.path = Path(path)
+        self.report_button.setEnabled(True)
+        self.trials = trials
         a = data.attrs
-        problems = "".join(f"<br><span style='color:#b00000'>{p}</span>" for p in data.problems)
+        problems = "".join(f"<br><span style='color:#b00000'>{p}</span>" for p in data.problems + notes)
         self.header.setStyleSheet("")
         self.header.setText(
             f"<b>{Path(path).name}</b>: participant {a.get('participant', '?')}, curriculum "
@@ -201,8 +181,32 @@ class ReviewWindow(QMainWindow):
         self.block_choice.blockSignals(False)
         self.show_trial(1)
         self.show_block()
-        self.skill.show_series(SkillSeries.from_session(data))
+        self.skill.show_series(series)
         return True
+
+    def _choose_report_folder(self) -> None:
+        start = str(self.path.with_name(self.path.stem + "-report")) if self.path else ""
+        folder = QFileDialog.getExistingDirectory(self, "Folder for the session report", start)
+        if folder:
+            self.save_report(folder)
+
+    def save_report(self, folder):
+        """Write the report of the open file into ``folder`` in a worker; the status line says
+        when it is written (or why not). Returns the worker."""
+        self.report_button.setEnabled(False)
+        self.report_status.setStyleSheet("")
+        self.report_status.setText(f"writing the report into {folder} ...")
+        return run_in_worker(write_report, self.path, folder, name="session report",
+                             on_result=self._report_written, on_error=self._report_failed)
+
+    def _report_written(self, page) -> None:
+        self.report_button.setEnabled(self.path is not None)
+        self.report_status.setText(f"report written: {page} (open it in a browser)")
+
+    def _report_failed(self, line: str) -> None:
+        self.report_button.setEnabled(self.path is not None)
+        self.report_status.setStyleSheet("color: #b00000; font-weight: bold")
+        self.report_status.setText(f"report not written: {line}")
 
     def show_trial(self, number: int) -> None:
         """Show trial ``number`` (1-based) on the grid with its metrics and estimates."""
@@ -217,24 +221,28 @@ class ReviewWindow(QMainWindow):
         tx, ty = TARGETS[t.target]
         self.target_square.setData(*_square(tx, ty))
         self.target_square.setPen(pg.mkPen("#d62728" if t.duration > TIMEOUT_S else "#2ca02c", width=3))
-        self.path_curve.setData(t.path[:, 0], t.path[:, 1])
+        self.path_curve.setData(t.x[:, 0], t.x[:, 1])
         sx, sy = TARGETS[t.start]
         self.start_point.setData([sx], [sy])
-        if len(t.path):
-            self.end_point.setData(t.path[-1:, 0], t.path[-1:, 1])
+        if len(t.x):
+            self.end_point.setData(t.x[-1:, 0], t.x[-1:, 1])
+        else:
+            self.end_point.setData([], [])
         lines = [f"<b>Trial {t.k + 1}</b> (block {t.block + 1})",
                  f"from target {target_name(t.start)} to target {target_name(t.target)}",
                  f"duration {t.duration:.2f} s, {'captured' if t.captured else 'not captured'}",
                  f"RE {t.re:.3f} units, SoT {t.sot:.3f}, score {t.score}",
-                 f"{len(t.path)} samples"]
-        lines += self._extras(t.k)
+                 f"{len(t.x)} samples"]
+        lines += self._extras(t.k, t.order)
         self.metrics.setText("<br>".join(lines))
 
-    def _extras(self, k: int) -> list[str]:
-        """Estimate, truth and decision lines of trial ``k`` when the file has them."""
+    def _extras(self, k: int, order: int) -> list[str]:
+        """Estimate, truth and decision lines of trial ``k`` (the ``order``-th completed one)
+        when the file has them."""
         out = []
         est = self.data.tables.get("estimates", {})
-        hits = np.flatnonzero(est.get("trial", np.zeros(0)) == k)
+        readable = all(c in est for c in ("trial", "fme_mean", "fme_lo", "fme_hi", "ess"))
+        hits = np.flatnonzero(est["trial"] == k) if readable else []
         if len(hits):
             i = hits[-1]
             out.append(f"FME estimate {est['fme_mean'][i]:.3f} (90 % band {est['fme_lo'][i]:.3f} to "
@@ -242,10 +250,12 @@ class ReviewWindow(QMainWindow):
         else:
             out.append("no skill estimate for this trial")
         truth = self.data.tables.get("truth", {})
-        if k < len(truth.get("fme", [])):
-            out.append(f"true FME (simulated participant) {truth['fme'][k]:.3f}")
+        if order < len(truth.get("fme", [])):
+            out.append(f"true FME (simulated participant) {truth['fme'][order]:.3f}")
         dec = self.data.tables.get("decisions", {})
-        hits = np.flatnonzero(dec.get("trial", np.zeros(0)) == k)
+        readable = all(c in dec for c in ("trial", "candidates", "probabilities", "fallback", "chosen",
+                                          "planning_ms", "waited_ms"))
+        hits = np.flatnonzero(dec["trial"] == k) if readable else []
         if len(hits):
             i = hits[-1]
             m = int((dec["candidates"][i] >= 0).sum())
@@ -270,7 +280,7 @@ class ReviewWindow(QMainWindow):
         for t in trials:
             name = None if t.target in seen else f"to target {target_name(t.target)}"
             seen.add(t.target)
-            curve = self.block_plot.plot(t.path[:, 0], t.path[:, 1], name=name,
+            curve = self.block_plot.plot(t.x[:, 0], t.x[:, 1], name=name,
                                          pen=pg.mkPen(TARGET_COLORS[t.target], width=1.5))
             self.block_curves.append(curve)
         self.block_info.setText(f"{len(trials)} trajectories")

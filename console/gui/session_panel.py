@@ -8,6 +8,8 @@ right; per-trial news arrives as queued signals and updates the plots once per t
 """
 from __future__ import annotations
 
+import errno
+import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,9 +20,11 @@ from PySide6.QtGui import QGuiApplication
 from PySide6.QtWidgets import (QComboBox, QGroupBox, QHBoxLayout, QLabel, QMessageBox,
                                QPlainTextEdit, QPushButton, QSplitter, QVBoxLayout, QWidget)
 
+from console.gui import live_views
 from console.gui.bridge import RunnerBridge, SessionThread
 from console.gui.game_view import GameView, ParticipantWindow, game_state
 from console.gui.plots import LivePlots, SkillSeries
+from sessions.events import DecisionMade, EstimateReady, LogEntry, TrialFinished
 from sessions.session_file import read_session
 
 POLL_MS = 16  #: display refresh of the game (about 60 Hz)
@@ -57,8 +61,32 @@ class PreparedSession:
         self.out.unlink(missing_ok=True)
 
 
-def messages(snap, familiarization_left: float | None) -> tuple[str, str]:
-    """(participant's text, experimenter's text) for a snapshot while the session runs."""
+def disk_full(message: str) -> bool:
+    """Whether an error message says the disk is full (ENOSPC, as the OS or HDF5 word it)."""
+    text = message.lower()
+    return any(w in text for w in ("no space left", "disk is full", "disk full", "enospc",
+                                   f"errno {errno.ENOSPC}]", "not enough space"))
+
+
+def carried_score(data) -> tuple[int | None, int]:
+    """(last score, total score) of an interrupted session's completed trials, which a
+    resumed session carries on from (None, 0 without any)."""
+    trials = data.tables.get("trials", {})
+    if "score" not in trials or "interrupted" not in trials:
+        return None, 0
+    scores = np.asarray(trials["score"])[np.asarray(trials["interrupted"]) == 0]
+    return (int(scores[-1]) if len(scores) else None), int(scores.sum())
+
+
+def messages(snap, familiarization_left: float | None, behind_at_end: int = 0) -> tuple[str, str]:
+    """(participant's text, experimenter's text) for a snapshot while the session runs;
+    ``behind_at_end``: trials the estimator was behind when the session ended."""
+    if snap.status == "finishing" and snap.estimates_behind:
+        total = max(behind_at_end, snap.estimates_behind)
+        return ("Please wait",
+                f"Closing the session file: waiting for the skill filter to catch up, "
+                f"{total - snap.estimates_behind} of {total} trials estimated. 'Stop waiting' "
+                "ends the estimates here (the file's events say after which trial).")
     if snap.phase == "familiarization":
         left = max(0.0, familiarization_left or 0.0)
         return (f"Move freely\n{left:.0f} s",
@@ -71,12 +99,16 @@ def messages(snap, familiarization_left: float | None) -> tuple[str, str]:
     if snap.status == "paused":
         return "Paused", "Paused. Click Resume to continue."
     if snap.status == "disconnected":
-        return "Please wait", f"Glove disconnected: {snap.message}"
+        then = ("stays paused when the glove is back (Resume takes the pause back)" if snap.paused
+                else "goes on by itself when the glove is back (Pause keeps it paused then)")
+        return "Please wait", f"On hold: {snap.message}. The session {then}."
     if snap.paused:
         return "", "Pausing at the end of this trial..."
+    back = " (glove reconnected)" if snap.message.startswith("glove reconnected") else ""
     if snap.phase == "training":
-        return "", f"Training: block {snap.block}, trial {min(snap.trial + 1, snap.trials_total)} of {snap.trials_total}"
-    return "", snap.phase
+        return "", (f"Training: block {snap.block}, trial {min(snap.trial + 1, snap.trials_total)} "
+                    f"of {snap.trials_total}{back}")
+    return "", snap.phase + back
 
 
 class SessionPanel(QWidget):
@@ -84,6 +116,7 @@ class SessionPanel(QWidget):
 
     review_requested = Signal(object)
     new_session_requested = Signal()
+    ended = Signal(str)  #: the session's file is closed, with this status
 
     def __init__(self, status_labels: dict[str, QLabel], parent=None):
         super().__init__(parent)
@@ -111,6 +144,10 @@ class SessionPanel(QWidget):
         self.abort_button = QPushButton("Abort...")
         self.skip_button = QPushButton("Skip to next block")
         self.skip_button.setToolTip("end this block after the running trial; its remaining trials are not run")
+        self.stop_wait_button = QPushButton("Stop waiting")
+        self.stop_wait_button.setToolTip("give up the skill estimates the filter has not delivered yet "
+                                         "and close the file now")
+        self.stop_wait_button.clicked.connect(self.stop_waiting)
         self.review_button = QPushButton("Review this session")
         self.new_button = QPushButton("New session")
         self.start_button.clicked.connect(self.start)
@@ -122,7 +159,7 @@ class SessionPanel(QWidget):
         self.new_button.clicked.connect(self.request_new_session)
         controls = QHBoxLayout()
         for b in (self.start_button, self.pause_button, self.resume_button, self.skip_button,
-                  self.abort_button):
+                  self.abort_button, self.stop_wait_button):
             controls.addWidget(b)
         after = QHBoxLayout()
         after.addWidget(self.review_button)
@@ -169,6 +206,7 @@ class SessionPanel(QWidget):
         layout = QVBoxLayout(self)
         layout.addWidget(split)
         self.plots: LivePlots | None = None
+        self.extra_views: list[QWidget] = []  # the registered live views (console.gui.live_views)
 
         self.timer = QTimer(self)
         self.timer.setInterval(POLL_MS)
@@ -183,6 +221,7 @@ class SessionPanel(QWidget):
         self.final_status = None
         self.last_score, self.total_score = None, 0
         self._fam_t0 = self._ess = self._planning = None
+        self._behind_at_end = 0
         c = prepared.config
         self.title.setText(
             f"<b>Participant {c['session.participant']}</b>, curriculum {c['session.curriculum']}, "
@@ -192,13 +231,21 @@ class SessionPanel(QWidget):
             self.plots.deleteLater()
         self.plots = LivePlots(estimator=prepared.runner.estimator is not None)
         self.plots_holder.addWidget(self.plots)
+        for view in self.extra_views:
+            self.plots_holder.removeWidget(view)
+            view.deleteLater()
+        self.extra_views, view_problems = live_views.build(prepared.bridge, self)
+        for view in self.extra_views:
+            self.plots_holder.addWidget(view)
         if prepared.resumed_from is not None:
-            self.plots.show_series(SkillSeries.from_session(read_session(prepared.resumed_from)))
+            earlier = read_session(prepared.resumed_from)
+            self.plots.show_series(SkillSeries.from_session(earlier))
+            self.last_score, self.total_score = carried_score(earlier)
         b = prepared.bridge
-        b.trial.connect(self._trial, Qt.QueuedConnection)
-        b.estimate.connect(self._estimate, Qt.QueuedConnection)
-        b.decision.connect(self._decision, Qt.QueuedConnection)
-        b.event.connect(self._event, Qt.QueuedConnection)
+        b.subscribe(TrialFinished, self._trial)
+        b.subscribe(EstimateReady, self._estimate)
+        b.subscribe(DecisionMade, self._decision)
+        b.subscribe(LogEntry, self._event)
         b.finished.connect(self._finished, Qt.QueuedConnection)
         b.failed.connect(self._failed, Qt.QueuedConnection)
         self.screen_choice.clear()
@@ -208,6 +255,8 @@ class SessionPanel(QWidget):
         if self.screen_choice.count() > 1:
             self.screen_choice.setCurrentIndex(1)  # a second screen is usually the participant's
         self.log.clear()
+        for problem in view_problems:
+            self.note(problem)
         m = prepared.runner.mapping
         if prepared.resumed_from is not None:
             done = len(prepared.runner.history)
@@ -240,6 +289,22 @@ class SessionPanel(QWidget):
         self.poll()
 
     def skip_block(self) -> None:
+        """Ask, then end the block after the running trial (in the last block: the session,
+        marked "aborted" so that it can be resumed later)."""
+        snap = self.prepared.runner.snapshot()
+        blocks = self.prepared.config["protocol.blocks"]
+        if snap.block >= blocks:
+            question = (f"Block {snap.block} is the last block: skipping it ends the session now, "
+                        f"after {snap.trial} of {snap.trials_total} trials. The file keeps "
+                        "everything and is marked \"aborted\" (it can be resumed later). End the "
+                        "session?")
+        else:
+            question = (f"End block {snap.block} after the running trial and go on with block "
+                        f"{snap.block + 1}? Its remaining trials are not run.")
+        answer = QMessageBox.question(self, "Skip to next block", question,
+                                      QMessageBox.Yes | QMessageBox.No, QMessageBox.No)
+        if answer != QMessageBox.Yes or not self.running:
+            return
         self.prepared.runner.skip_block()
         self.note("skip requested: this block ends after the running trial")
         self.skip_button.setEnabled(False)
@@ -255,6 +320,11 @@ class SessionPanel(QWidget):
     def abort(self) -> None:
         self.note("abort requested")
         self.prepared.runner.abort()
+
+    def stop_waiting(self) -> None:
+        """Cut the skill filter's catch-up short; the file closes with the estimates so far."""
+        self.note("stop waiting for the skill filter: the estimates end here")
+        self.prepared.runner.stop_estimating()
 
     def request_new_session(self) -> None:
         """Back to the setup; a calibrated session not started yet is discarded (confirmed)."""
@@ -290,37 +360,64 @@ class SessionPanel(QWidget):
         return True
 
     def open_participant_window(self) -> None:
+        """Show the game on the chosen screen, with what the participant should see now. Full
+        screen on a screen of its own; on the console's own screen a window beside the
+        console's controls, so that it never hides them."""
         screen = self.screen_choice.currentData() or QGuiApplication.primaryScreen()
-        full = QGuiApplication.platformName() != "offscreen"
-        self.participant_window.show_on(screen, full_screen=full)
+        shared = screen is self.window().screen()
+        full = QGuiApplication.platformName() != "offscreen" and not shared
+        self.participant_window.show_on(screen, full_screen=full, beside=shared)
+        self.participant_window.view.show_state(self.game.state)
+        if shared:
+            self.note("the participant window is on the console's screen: a window, not full screen")
 
     # -- news from the runner -----------------------------------------------------------------
     def note(self, text: str) -> None:
         """A line in the event log from the console itself."""
         self.log.appendPlainText(f"{time.strftime('%H:%M:%S')}  console     {text}")
 
-    def _event(self, event) -> None:
-        t, kind, message = event
-        self.log.appendPlainText(f"{t:10.2f} s  {kind:<11} {message}")
+    def _event(self, event: LogEntry) -> None:
+        self.log.appendPlainText(f"{event.t:10.2f} s  {event.kind:<11} {event.message}")
 
-    def _trial(self, news) -> None:
-        self.last_score = news.score
-        self.total_score += news.score
-        self.plots.add_trial(news)
+    def _trial(self, event: TrialFinished) -> None:
+        self.last_score = event.score
+        self.total_score += event.score
+        self.plots.add_trial(event)
 
-    def _estimate(self, estimate) -> None:
-        self._ess = estimate[1].get("ess")
-        self.plots.add_estimate(estimate)
+    def _estimate(self, event: EstimateReady) -> None:
+        self._ess = event.row.get("ess")
+        self.plots.add_estimate(event)
 
-    def _decision(self, news) -> None:
-        self._planning = (news[2], news[3])
-        self.plots.show_decision(news)
+    def _decision(self, event: DecisionMade) -> None:
+        self._planning = (event.planning_ms, event.waited_ms)
+        self.plots.show_decision(event)
 
     def _finished(self, status: str) -> None:
         self._end(status, None)
 
     def _failed(self, message: str) -> None:
         self._end("aborted", message)
+        self._show_error_dialog(message)
+
+    def _show_error_dialog(self, message: str) -> None:
+        """A dialog (not blocking the GUI) for a session stopped by an error; a full disk is
+        recognised by its error text and said in plain words."""
+        out = self.prepared.out
+        n = len(self.prepared.runner.history)
+        if disk_full(message):
+            try:
+                free = f" ({shutil.disk_usage(out.parent).free / 1e6:.0f} MB free now)"
+            except OSError:
+                free = ""
+            text = (f"The disk holding {out} is full{free}. The session was stopped after {n} "
+                    "completed trials; what reached the disk before is kept in the file "
+                    "(`curriculum-console inspect` lists it, and it can be resumed from the setup). "
+                    "Free some space before the next session.")
+        else:
+            text = (f"The session stopped with an error: {message}. The {n} trials completed "
+                    f"before it are kept in {out}.")
+        self.error_box = QMessageBox(QMessageBox.Critical, "Session stopped", text, QMessageBox.Ok, self)
+        self.error_box.open()
 
     def _end(self, status, error):
         self.timer.stop()
@@ -342,6 +439,7 @@ class SessionPanel(QWidget):
         self.game.show_state(state)
         self.participant_window.view.show_state(state)
         self._set_buttons(started=True, running=False, paused=False, phase="done")
+        self.ended.emit(status)
 
     # -- the 60 Hz display --------------------------------------------------------------------
     def _score_text(self) -> str:
@@ -358,14 +456,16 @@ class SessionPanel(QWidget):
         if self._fam_t0 is not None:
             fam_left = self.prepared.config["protocol.familiarization_s"] - (time.monotonic() - self._fam_t0)
         if self.final_status is None:
-            participant_text, experimenter_text = messages(snap, fam_left)
+            if snap.status == "finishing":
+                self._behind_at_end = max(self._behind_at_end, snap.estimates_behind)
+            participant_text, experimenter_text = messages(snap, fam_left, self._behind_at_end)
             self.message.setText(experimenter_text)
             state = game_state(snap, self._score_text(), participant_text)
             self.game.show_state(state)
             if self.participant_window.isVisible():
                 self.participant_window.view.show_state(state)
             self._set_buttons(started=True, running=self.running, paused=snap.paused, phase=snap.phase,
-                              block=snap.block)
+                              block=snap.block, finishing=snap.status == "finishing")
         self.progress.setText(f"block {min(snap.block, self.prepared.config['protocol.blocks'])} of "
                               f"{self.prepared.config['protocol.blocks']}, {snap.trial} of "
                               f"{snap.trials_total} trials done")
@@ -391,13 +491,20 @@ class SessionPanel(QWidget):
             planning, waited = self._planning
             shown = f"{planning:.0f} ms" if np.isfinite(planning) else "none (fallback)"
             self.status_labels["planning"].setText(f"planning: {shown}, game waited {waited:.0f} ms")
+        if "lsl" in self.status_labels:
+            publisher = getattr(source, "publisher", None)
+            self.status_labels["lsl"].setText(publisher.status_text() if publisher else "LSL off")
+        for label in self.status_labels.values():  # a narrow window must not cut a state short
+            label.setMinimumWidth(label.sizeHint().width())
 
-    def _set_buttons(self, started, running, paused, phase, block=1) -> None:
+    def _set_buttons(self, started, running, paused, phase, block=1, finishing=False) -> None:
+        running_on = running and not finishing
         self.start_button.setEnabled(not started)
-        self.pause_button.setEnabled(running and not paused and phase in ("familiarization", "training"))
-        self.resume_button.setEnabled(running and paused)
+        self.pause_button.setEnabled(running_on and not paused and phase in ("familiarization", "training"))
+        self.resume_button.setEnabled(running_on and paused)
         self.resume_button.setText(f"Continue with block {block}" if phase == "break" else "Resume")
-        self.abort_button.setEnabled(running)
-        self.skip_button.setEnabled(running and not paused and phase == "training")
+        self.abort_button.setEnabled(running_on)
+        self.skip_button.setEnabled(running_on and not paused and phase == "training")
+        self.stop_wait_button.setVisible(running and finishing)
         self.review_button.setEnabled(phase == "done")
         self.new_button.setEnabled(not running)

@@ -36,6 +36,7 @@ FINGER_GEOMETRY = (
 )
 ANGLE_RANGE = (-0.6, 1.8)  #: rad shown by the joint bars
 POLL_MS = 33  #: live display refresh (about 30 Hz)
+REDO_COLUMNS = 8  #: "Redo X" buttons per row on the mapping page
 
 
 def finger_polylines(q: np.ndarray) -> list[list[tuple[float, float]]]:
@@ -167,6 +168,7 @@ class PosturePage(QWizardPage):
         self.progress.setRange(0, 100)
         self.record = QPushButton("&Record")
         self.record.clicked.connect(self._record)
+        self.setFocusPolicy(Qt.ClickFocus)  # holds the focus while Record is disabled
         self.status = QLabel("not recorded yet")
         self.status.setWordWrap(True)
         grid = QGridLayout(self)
@@ -194,11 +196,24 @@ class PosturePage(QWizardPage):
         return super().nextId()
 
     def _record(self):
+        """Record this posture; the wizard's navigation is locked until it is in (and the focus
+        kept off Back and Cancel, so that Enter does nothing meanwhile)."""
         self.recording = True
+        self.setFocus()
         self.record.setEnabled(False)
         self.status.setText(f"recording {self.name}...")
         self.completeChanged.emit()
+        self.wizard().lock_navigation()
         self.wizard().monitor.record(self.name)
+
+    def _recording_over(self, focus) -> None:
+        self.recording = False
+        self.record.setEnabled(True)
+        self.completeChanged.emit()
+        wizard = self.wizard()
+        if wizard is not None and wizard.currentPage() is self:
+            focus = wizard.button(QWizard.NextButton) if focus is None else focus
+            focus.setFocus()
 
     def show_live(self, state, glove_running: bool = True) -> None:
         """Show the monitor's state (called by the wizard's display timer); without a running
@@ -215,9 +230,7 @@ class PosturePage(QWizardPage):
             what = "recording starts in" if state.stage == "settle" else "hold still:"
             self.countdown.setText(f"{what} {state.remaining_s:.1f} s")
         if state.error and self.recording and state.recording is None:
-            self.recording = False
-            self.record.setEnabled(True)
-            self.completeChanged.emit()
+            self._recording_over(self.record)
         if state.error:
             self.status.setStyleSheet("color: #b00000")
             self.status.setText(state.error)
@@ -229,15 +242,14 @@ class PosturePage(QWizardPage):
                                 "then Cancel and start the session again.")
 
     def set_samples(self, samples: np.ndarray) -> None:
+        """The posture is recorded: Next (focused) moves on, "Record again" replaces it."""
         self.samples = samples
-        self.recording = False
-        self.record.setEnabled(True)
         self.record.setText("&Record again")
         self.progress.setValue(100)
         self.countdown.setText("done")
         self.status.setStyleSheet("")
         self.status.setText(f"recorded {len(samples)} samples of {self.name}")
-        self.completeChanged.emit()
+        self._recording_over(None)
 
     def clear_samples(self) -> None:
         self.samples = None
@@ -257,7 +269,7 @@ class MappingPage(QWizardPage):
         self.result = QLabel()
         self.result.setWordWrap(True)
         self.result.setTextInteractionFlags(Qt.TextSelectableByMouse)
-        self.redo_row = QHBoxLayout()
+        self.redo_row = QGridLayout()  # REDO_COLUMNS a row: 16 buttons keep the wizard narrow
         self.redo_buttons: list[QPushButton] = []
         self.grid_plot = pg.PlotWidget(background="w")
         self.grid_plot.setAspectLocked(True)
@@ -312,13 +324,13 @@ class MappingPage(QWizardPage):
             for name in (exc.postures or ()):
                 button = QPushButton(f"Redo {name}")
                 button.clicked.connect(lambda _=False, n=name: wizard.redo([n]))
-                self.redo_row.addWidget(button)
                 self.redo_buttons.append(button)
             if not exc.postures:
                 button = QPushButton("Record all postures again")
                 button.clicked.connect(lambda: wizard.redo(redo))
-                self.redo_row.addWidget(button)
                 self.redo_buttons.append(button)
+            for i, button in enumerate(self.redo_buttons):
+                self.redo_row.addWidget(button, i // REDO_COLUMNS, i % REDO_COLUMNS)
         else:
             m = self.mapping
             self.result.setStyleSheet("color: #1a5a1a")
@@ -335,6 +347,10 @@ class MappingPage(QWizardPage):
                 self.grid_plot.addItem(text)
                 self.point_labels.append(text)
         self.completeChanged.emit()
+
+    def focus_next_action(self) -> None:
+        """The first redo button after a failed calibration, Finish after an accepted one."""
+        (self.redo_buttons[0] if self.redo_buttons else self.wizard().button(QWizard.FinishButton)).setFocus()
 
     def isComplete(self) -> bool:  # noqa: N802 - Qt API
         return self.mapping is not None
@@ -367,6 +383,8 @@ class CalibrationWizard(QWizard):
         self.timer.setInterval(POLL_MS)
         self.timer.timeout.connect(self._poll)
         self.finished.connect(self.timer.stop)
+        for which in (QWizard.BackButton, QWizard.CancelButton):
+            self.button(which).setAutoDefault(False)  # Enter never goes back or cancels
         self.resize(900, 620)
 
     def page_of(self, name: str) -> PosturePage:
@@ -381,6 +399,17 @@ class CalibrationWizard(QWizard):
     def _page_changed(self, page_id):
         if 0 <= page_id < len(self.names):
             self.monitor.show(self.names[page_id])
+            page = self.page(page_id)
+            (self.button(QWizard.NextButton) if page.isComplete() else page.record).setFocus()
+        elif page_id == self.mapping_id:
+            self.mapping_page.focus_next_action()
+
+    def lock_navigation(self) -> None:
+        """Back stays disabled while the current posture page records (QWizard enables it
+        again whenever it updates its buttons, so the display timer repeats this)."""
+        page = self.currentPage()
+        if isinstance(page, PosturePage) and page.recording:
+            self.button(QWizard.BackButton).setEnabled(False)
 
     def _poll(self):
         state = self.monitor.state()
@@ -389,6 +418,7 @@ class CalibrationWizard(QWizard):
         page = self.currentPage()
         if isinstance(page, PosturePage):
             page.show_live(state, self.monitor.running)
+        self.lock_navigation()
 
     def next_pending_id(self, after: int) -> int:
         """The next posture page after ``after`` still to record, else the mapping page."""
@@ -418,11 +448,14 @@ class CalibrationWizard(QWizard):
     def reject(self) -> None:
         """Cancel, after a confirmation when postures have been recorded."""
         recorded = sum(p.samples is not None for p in self.posture_pages)
-        if recorded:
+        recording = [p.name for p in self.posture_pages if p.recording]
+        if recorded or recording:
+            what = [f"{recorded} recorded posture{'' if recorded == 1 else 's'}"] if recorded else []
+            what += [f"the recording of {n} in progress" for n in recording]
             answer = QMessageBox.question(
                 self, "Cancel calibration",
-                f"{recorded} recorded postures will be discarded and no session is run. Cancel the "
-                "calibration?", QMessageBox.Yes | QMessageBox.No, QMessageBox.No)
+                f"{' and '.join(what).capitalize()} will be discarded and no session is run. "
+                "Cancel the calibration?", QMessageBox.Yes | QMessageBox.No, QMessageBox.No)
             if answer != QMessageBox.Yes:
                 return
         super().reject()

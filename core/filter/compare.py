@@ -80,7 +80,7 @@ def consistency_analysis(params: HMLParams, mapping: Mapping, w_true, runs=100, 
             errors[name][r] = np.linalg.norm(est - w_end) if np.all(np.isfinite(est)) else np.inf
             fme_err[name][r] = abs(fme(mapping.C, est, mapping.phi) - true_fme) if np.all(np.isfinite(est)) else np.inf
         pf = ParticleFilter(params, w0, mapping.phi, W, mapping.C,
-                            FilterSettings(n_particles=particles, prior_std=perturb, trial_drift=0.0,
+                            FilterSettings(n_particles=particles, prior="preset", prior_std=perturb, trial_drift=0.0,
                                            sigma_rad=sigma_rad), seed=int(seed) * 1000 + r)
         est = pf.update(0, np.arange(samples) * params.dt, qs, xs, target)
         errors["PF"][r] = np.linalg.norm(est.w_hat_mean - w_end)

@@ -10,7 +10,7 @@ the participant.
 Observation: ``z_obs = Phi q_glove`` with independent glove noise of SD ``sigma_rad`` per joint,
 so ``z_obs ~ N(z, sigma_rad^2 diag(D))`` (the rows of Phi are orthogonal).
 
-Randomness: the draws of sample k of a trial come from :mod:`core.filter.random` seeded with
+Randomness: the draws of sample k of a trial come from :mod:`core.random` seeded with
 :func:`sample_seed` ``(seed, k)``, in this fixed order: at sample 0 only the trial's drift of
 W_hat (N x 8); per model step the perceptual noise of d (N x 4); the re-seed draws when the cloud
 degenerated (N x 8); the resampling uniform and the roughening draws (N x 8) when resampling.
@@ -22,8 +22,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from core.filter.random import fill_normal, normal, seed_state, uniform
-from core.model import DT, ETA, MU, SIGMA_U, synergy_step
+from core.random import fill_normal, normal, seed_state, uniform
+from core.model import A, DT, ETA, GAMMA, K_P, MU, SIGMA_Q, SIGMA_U
 
 
 @njit(cache=True, nogil=True)
@@ -125,7 +125,7 @@ def _counts(w_hat, wi, i):
 
 
 @njit(cache=True, nogil=True)
-def _weighted_w_stats(w_hat, weights, mean, std):
+def weighted_w_stats(w_hat, weights, mean, std):
     """Weighted mean and SD of each of the 8 W_hat entries over finite particles.
     Returns False when no particle with positive weight is finite."""
     n = w_hat.shape[0]
@@ -162,7 +162,7 @@ def _resample(w_hat, s, d, z, logw, weights, idx, w_new, s_new, d_new, z_new, me
     """Systematic resampling of the whole cloud, then roughening of W_hat (in place)."""
     n = w_hat.shape[0]
     normalized_weights(logw, weights)
-    _weighted_w_stats(w_hat, weights, mean, std)
+    weighted_w_stats(w_hat, weights, mean, std)
     systematic_indices(weights, uniform(state), idx)
     for jn in range(n):
         a_i = idx[jn]
@@ -193,7 +193,7 @@ def _reseed(w_hat, s, d, z, logw, y, weights, mean, std, fallback_mean, reseed_s
     ``use_fallback``: a full restart of the trial's state)."""
     n = w_hat.shape[0]
     normalized_weights(logw, weights)
-    if use_fallback or not _weighted_w_stats(w_hat, weights, mean, std):
+    if use_fallback or not weighted_w_stats(w_hat, weights, mean, std):
         for a in range(8):
             mean[a] = fallback_mean[a]
     for i in range(n):
@@ -233,7 +233,10 @@ def filter_trial(p, W, D, sigma_rad, z_obs, x_obs, steps, target, w_hat, logw, s
 
     Sample k: ``steps[k]`` Euler-Maruyama steps of :func:`core.model.synergy_step` (noise-free
     command, perceptual noise on d), the command law seeing the cursor ``x_obs[k - 1]`` (the one
-    shown; ``x_obs[0]`` for k = 0); then observation ``z_obs[k] ~ N(z, sigma_rad^2 D)``
+    shown; ``x_obs[0]`` for k = 0), written out in the particle loop with the parameters hoisted
+    and the unused cursor update left out (the same operations in the same order, so the same
+    bits; tests/core/test_filter_numpy.py checks the kernel against an independent NumPy
+    version of the filter); then observation ``z_obs[k] ~ N(z, sigma_rad^2 D)``
     (observation 0 only places the cloud) weights each particle by its Kalman predictive density
     and updates its means. A non-finite observation is skipped (counted as missing).
 
@@ -259,7 +262,7 @@ def filter_trial(p, W, D, sigma_rad, z_obs, x_obs, steps, target, w_hat, logw, s
     normalized_weights(logw, weights)
     mean = np.empty(8)
     std = np.empty(8)
-    _weighted_w_stats(w_hat, weights, mean, std)
+    weighted_w_stats(w_hat, weights, mean, std)
     for j in range(4):
         var_obs[j] = sigma_rad * sigma_rad * D[j]
         q_s[j] = p[SIGMA_U] * p[SIGMA_U] * dt * D[j]
@@ -274,8 +277,13 @@ def filter_trial(p, W, D, sigma_rad, z_obs, x_obs, steps, target, w_hat, logw, s
     gain_z = np.empty(4)
     gain_s = np.empty(4)
     inv_s = np.empty(4)
-    x_tmp = np.empty(2)
-    zero4 = np.zeros(4)
+    k_p = p[K_P]
+    minus_eta = -p[ETA]
+    mu = p[MU]
+    minus_a = -p[A]
+    minus_dt_gamma = -dt * p[GAMMA]
+    c_q = p[SIGMA_Q] * sq_dt
+    c_u0 = p[SIGMA_U] * sq_dt * 0.0  # the command noise term of synergy_step, with zero noise
     nu_q = np.empty(4)
     ll = np.empty(n)
     idx = np.empty(n, dtype=np.int64)
@@ -304,15 +312,35 @@ def filter_trial(p, W, D, sigma_rad, z_obs, x_obs, steps, target, w_hat, logw, s
                 for a in range(8):
                     w_hat[i, a // 4, a % 4] += trial_drift * normal(state)
         kk = k - 1 if k > 0 else 0
+        # the cursor error the command law sees (the cursor is an input, not a state)
+        e0 = target[0] - x_obs[kk, 0]
+        e1 = target[1] - x_obs[kk, 1]
         for _ in range(steps[k]):
             for i in range(n):
                 for j in range(4):
                     nu_q[j] = sq_d[j] * normal(state)
                 for j in range(4):
                     z[i, j] += dt * s[i, j]
-                x_tmp[0] = x_obs[kk, 0]
-                x_tmp[1] = x_obs[kk, 1]
-                synergy_step(p, W, D, x_tmp, w_hat[i], d[i], s[i], target, zero4, nu_q)
+                # core.model.synergy_step without command noise and without the cursor update,
+                # written out with its constants hoisted: the same operations in the same order
+                v0 = 0.0
+                v1 = 0.0
+                wd0 = 0.0
+                wd1 = 0.0
+                for j in range(4):
+                    v0 += w_hat[i, 0, j] * s[i, j]
+                    v1 += w_hat[i, 1, j] * s[i, j]
+                    wd0 += (w_hat[i, 0, j] - W[0, j]) * d[i, j]
+                    wd1 += (w_hat[i, 1, j] - W[1, j]) * d[i, j]
+                g0 = v0 - k_p * e0
+                g1 = v1 - k_p * e1
+                for j in range(4):
+                    ds = minus_eta * (D[j] * (w_hat[i, 0, j] * g0 + w_hat[i, 1, j] * g1) + mu * s[i, j])
+                    dj = d[i, j]
+                    d[i, j] += dt * (minus_a * dj + s[i, j]) + c_q * nu_q[j]
+                    s[i, j] += dt * ds + c_u0
+                    w_hat[i, 0, j] += minus_dt_gamma * wd0 * dj
+                    w_hat[i, 1, j] += minus_dt_gamma * wd1 * dj
             for j in range(4):
                 # P <- F P F^T + Q with F = [[1, dt], [0, decay]]
                 a_zz = pzz[j] + 2.0 * dt * pzs[j] + dt * dt * pss[j]
@@ -348,8 +376,15 @@ def filter_trial(p, W, D, sigma_rad, z_obs, x_obs, steps, target, w_hat, logw, s
             just_reseeded = True
             continue
         just_reseeded = False
+        # the ESS of the new weights in the same pass (as ess_of: their largest log weight is 0)
+        s1 = 0.0
+        s2 = 0.0
         for i in range(n):
-            logw[i] = ll[i] - best
+            lw = ll[i] - best
+            logw[i] = lw
+            wi = np.exp(lw)
+            s1 += wi
+            s2 += wi * wi
             for j in range(4):
                 r = z_obs[k, j] - z[i, j]
                 z[i, j] += gain_z[j] * r
@@ -361,7 +396,7 @@ def filter_trial(p, W, D, sigma_rad, z_obs, x_obs, steps, target, w_hat, logw, s
             pzz[j] = (1.0 - gain_z[j]) * pzz[j]
             pzs[j] = n_zs
             pss[j] = n_ss
-        e = ess_of(logw)
+        e = s1 * s1 / s2
         if e < min_ess:
             min_ess = e
         if e < resample_below:

@@ -32,12 +32,21 @@ from core.filter.kernels import fme_cloud, filter_trial, normalized_weights, ess
 from core.model import HMLParams
 
 
+#: The initial clouds a filter can start from (FilterSettings.prior).
+PRIORS = ("rotation", "preset")
+
+
 @dataclass(frozen=True)
 class FilterSettings:
     """Tuning of the particle filter.
 
     n_particles: cloud size N; sigma_rad: SD of the glove's angle noise per joint (rad);
-    prior_std: SD of the initial cloud around W_hat(0) per entry (synergy-weight units);
+    prior: what the initial cloud assumes of W_hat(0): "rotation" (default) holds every
+    misalignment ``s R(theta) W`` of the participant's W, theta uniform over the full circle and
+    s uniform in [0, prior_scale_max] (so also the near-zero start), nobody knowing a
+    participant's theta; "preset" centres the cloud on the model preset's own W_hat(0);
+    prior_scale_max: largest scale s of the "rotation" prior (dimensionless);
+    prior_std: SD of the initial cloud around those W_hat(0) per entry (synergy-weight units);
     trial_drift: SD of the random step every W_hat entry takes at the start of a trial
     (synergy-weight units per trial; artificial dynamics for what the model does not explain);
     resample_below: resample when ESS < resample_below * N (0..1); roughening: jitter after
@@ -49,6 +58,8 @@ class FilterSettings:
 
     n_particles: int = 1000
     sigma_rad: float = 0.003
+    prior: str = "rotation"
+    prior_scale_max: float = 1.5
     prior_std: float = 0.02
     resample_below: float = 0.5
     trial_drift: float = 0.003
@@ -60,7 +71,9 @@ class FilterSettings:
     def __post_init__(self):
         if not (isinstance(self.n_particles, int) and self.n_particles >= 2):
             raise EstimatorError(f"n_particles must be an integer >= 2, got {self.n_particles!r}")
-        positive = ("sigma_rad",)
+        if self.prior not in PRIORS:
+            raise EstimatorError(f"prior must be one of {', '.join(PRIORS)}, got {self.prior!r}")
+        positive = ("sigma_rad", "prior_scale_max")
         nonneg = ("prior_std", "trial_drift", "roughening", "roughening_floor", "reseed_std")
         for name in positive:
             v = getattr(self, name)
@@ -118,6 +131,40 @@ def sample_steps(t: np.ndarray, dt: float, max_gap: int) -> np.ndarray:
     return steps
 
 
+def trial_samples(trial: int, t, q, x, n_joints: int):
+    """One trial's samples as float arrays ``t`` (T,), ``q`` (T, n_joints), ``x`` (T, 2), checked
+    (EstimatorError naming the trial), with a sample that repeats the previous one exactly
+    (time stamp and angles: a packet sent twice) dropped."""
+    q = np.asarray(q, dtype=float)
+    x = np.ascontiguousarray(x, dtype=float)
+    t = np.asarray(t, dtype=float)
+    if q.ndim != 2 or q.shape[1] != n_joints or x.shape != (len(q), 2) or t.shape != (len(q),):
+        raise EstimatorError(f"trial {trial + 1}: expected t (T,), q (T, {n_joints}), x (T, 2); "
+                             f"got {t.shape}, {q.shape}, {x.shape}")
+    if len(q) > 1:
+        dup = np.zeros(len(q), dtype=bool)
+        dup[1:] = (np.diff(t) == 0) & np.all(q[1:] == q[:-1], axis=1)
+        if dup.any():
+            t, q, x = t[~dup], q[~dup], x[~dup]
+    return t, q, x
+
+
+def prior_cloud(settings: FilterSettings, w_hat0, W, rng) -> np.ndarray:
+    """The initial particles (N x 2 x 4): ``settings.prior`` "preset" draws them around
+    ``w_hat0``; "rotation" around ``s R(theta) W`` with theta ~ U(-180, 180) degrees and
+    s ~ U(0, prior_scale_max), one (theta, s) per particle; both add N(0, prior_std^2) per entry."""
+    n = settings.n_particles
+    if settings.prior == "preset":
+        centres = np.broadcast_to(np.asarray(w_hat0, dtype=float), (n, 2, 4))
+    else:
+        theta = rng.uniform(-np.pi, np.pi, n)
+        scale = rng.uniform(0.0, settings.prior_scale_max, n)
+        c, s = scale * np.cos(theta), scale * np.sin(theta)
+        R = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)  # (n, 2, 2)
+        centres = R @ np.asarray(W, dtype=float)
+    return centres + settings.prior_std * rng.standard_normal((n, 2, 4))
+
+
 def trial_seed(seed: int, trial: int) -> int:
     """The 64-bit seed of trial ``trial`` in a session with seed ``seed``."""
     return int(np.random.SeedSequence([int(seed), 3, int(trial)]).generate_state(1, np.uint64)[0])
@@ -127,7 +174,8 @@ class ParticleFilter:
     """A particle filter over W_hat for one participant.
 
     ``params``: the HML model the filter assumes (a preset's, not necessarily the
-    participant's own); ``w_hat0`` (2 x 4): the prior mean of W_hat; ``phi`` (4 x n) and ``C``
+    participant's own); ``w_hat0`` (2 x 4): the preset's W_hat(0), the centre of the "preset"
+    prior (:func:`prior_cloud`; the "rotation" prior ignores it); ``phi`` (4 x n) and ``C``
     (2 x n, game units per rad): the participant's synergies and mapping; ``W`` (2 x 4): the
     synergy weights, ``C`` projected on the synergies (``C pinv(Phi)``); ``seed``: all
     randomness derives from it and the trial index, so a session's estimates repeat exactly,
@@ -163,12 +211,13 @@ class ParticleFilter:
         R = C - W @ phi
         self.rrt = R @ R.T
         self.c_norm = float(np.linalg.norm(C, 2))
-        self.w_hat0 = w_hat0.copy()
         self._p = params.as_array()
         self._lock = threading.Lock()
         n = settings.n_particles
         rng = np.random.default_rng(np.random.SeedSequence([self.seed, 1]))
-        self._w_hat = w_hat0[None] + settings.prior_std * rng.standard_normal((n, 2, 4))
+        self._w_hat = prior_cloud(settings, w_hat0, W, rng)
+        #: where a degenerate cloud is re-seeded when its own mean is unusable: the prior's mean
+        self.w_hat0 = self._w_hat.mean(axis=0)
         self._logw = np.zeros(n)
         self._s = np.zeros((n, 4))
         self._d = np.zeros((n, 4))
@@ -177,25 +226,23 @@ class ParticleFilter:
         self._last = self._summarise(-1, self._w_hat, self._logw, (n, 0, 0, 0, np.inf))
 
     # -- the filter ----------------------------------------------------------------------------
+    def _observations(self, trial: int, t, q, x):
+        """A trial's samples as the kernels take them (:func:`trial_samples` checks and cleans
+        them): ``x`` (T, 2), ``z_obs`` (T, 4) the angles in synergy coordinates and ``steps``
+        (T,) model steps before each sample; None when no sample is left."""
+        t, q, x = trial_samples(trial, t, q, x, self.phi.shape[1])
+        if len(q) == 0:
+            return None
+        return x, np.ascontiguousarray(q @ self.phi.T), sample_steps(t, self.params.dt, self.settings.max_gap_steps)
+
     def update(self, trial: int, t, q, x, target) -> FilterEstimate:
         """Filter one trial: ``t`` (T,) s, ``q`` (T, n) rad, ``x`` (T, 2) the cursor shown,
         ``target`` (2) game units. Returns the estimate after the trial's last sample.
         A sample repeating the previous one exactly (time stamp and angles) is dropped."""
-        q = np.asarray(q, dtype=float)
-        x = np.ascontiguousarray(x, dtype=float)
-        t = np.asarray(t, dtype=float)
-        if q.ndim != 2 or q.shape[1] != self.phi.shape[1] or x.shape != (len(q), 2) or t.shape != (len(q),):
-            raise EstimatorError(f"trial {trial + 1}: expected t (T,), q (T, {self.phi.shape[1]}), x (T, 2); "
-                              f"got {t.shape}, {q.shape}, {x.shape}")
-        if len(q) > 1:  # a packet sent twice (same stamp, same angles) is one measurement
-            dup = np.zeros(len(q), dtype=bool)
-            dup[1:] = (np.diff(t) == 0) & np.all(q[1:] == q[:-1], axis=1)
-            if dup.any():
-                t, q, x = t[~dup], q[~dup], x[~dup]
-        if len(q) == 0:
+        obs = self._observations(trial, t, q, x)
+        if obs is None:
             return self._last
-        z_obs = np.ascontiguousarray(q @ self.phi.T)
-        steps = sample_steps(t, self.params.dt, self.settings.max_gap_steps)
+        x, z_obs, steps = obs
         with self._lock:
             w_hat = self._w_hat.copy()
             logw = self._logw.copy()

@@ -35,7 +35,7 @@ import numpy as np
 import serial
 from serial.tools import list_ports
 
-from core.errors import ConfigError
+from core.settings import setting_error
 from hardware.dk1.framer import DEFAULT_MAX_LEN, SENSOR, Framer
 from hardware.dk1.parser import FrameParser, TextFrameParser
 from hardware.dk1.recording import FROM_GLOVE, TO_GLOVE, RawRecorder
@@ -48,6 +48,8 @@ BAUDRATE = 115200
 MODES = ("auto", "stream", "poll")
 
 CMD_ID, CMD_STREAM_ON, CMD_STREAM_OFF, CMD_POLL = b"{I}", b"{S}", b"{s}", b"{Q}"
+CMD_CONSTANTS = b"{C}"
+CONSTANTS_TIMEOUT_S = 0.5  #: how long the {C} query waits (firmware that ignores it costs this)
 
 
 @dataclass(frozen=True)
@@ -64,8 +66,8 @@ def parse_usb_ids(usb_ids) -> list[tuple[int, int]]:
         try:
             vid, pid = (int(part, 16) for part in str(entry).split(":"))
         except ValueError:
-            raise ConfigError(f"glove.dk1.usb_ids: {entry!r} is not VID:PID in hexadecimal, "
-                              "for example '04d8:ef44'") from None
+            raise setting_error("glove.dk1.usb_ids", f"must list VID:PID in hexadecimal, for example "
+                                f"'04d8:ef44', got {entry!r}") from None
         pairs.append((vid, pid))
     return pairs
 
@@ -82,8 +84,8 @@ def _positive(key: str, value) -> float:
     except (TypeError, ValueError):
         number = math.nan
     if not number > 0:
-        raise ConfigError(f"glove.dk1.{key}: must be a positive number of seconds or Hz, "
-                          f"got {value!r}")
+        raise setting_error(f"glove.dk1.{key}", f"must be a positive number of seconds or Hz, "
+                            f"got {value!r}")
     return number
 
 
@@ -99,6 +101,16 @@ class DK1Source(GloveSource):
     """
 
     name = "dk1"
+    label = "SenseGlove DK1"
+    device_setting = "port"
+    no_device_text = "find the DK1 by its USB id"
+    settings_help = {"port": "serial port (e.g. /dev/ttyACM0); found by USB id when not given",
+                     "mode": "streaming or polling (auto: ask the glove)"}
+
+    @classmethod
+    def list_devices(cls) -> list[str]:
+        """Serial ports with a DK1's USB id."""
+        return find_ports()
 
     def __init__(self, port: str | None = None, *, usb_ids=DEFAULT_USB_IDS,
                  mode: str = "auto", parser: FrameParser | None = None,
@@ -107,22 +119,22 @@ class DK1Source(GloveSource):
                  gap_s: float = DEFAULT_GAP_S, reconnect_timeout_s: float = 10.0,
                  backoff_s: tuple[float, float] = (0.25, 4.0), buffer_frames: int = 60_000):
         if mode not in MODES:
-            raise ConfigError(f"glove.dk1.mode: {mode!r} is not one of {', '.join(MODES)}")
+            raise setting_error("glove.dk1.mode", f"must be one of {', '.join(MODES)}, got {mode!r}")
         self.port = port
         self.usb_ids = tuple(usb_ids)
         parse_usb_ids(self.usb_ids)
         self.mode = mode
         self.parser = parser if parser is not None else TextFrameParser()
         if not isinstance(self.parser, FrameParser):
-            raise ConfigError("glove.dk1.parser: needs a parse(body) method, a name and a "
-                              "verified flag (see hardware.dk1.parser.FrameParser)")
+            raise setting_error("glove.dk1.parser", "must have a parse(body) method, a name and a "
+                                "verified flag (see hardware.dk1.parser.FrameParser)")
         self.probe_timeout = _positive("probe_timeout", probe_timeout)
         self.watchdog_s = _positive("watchdog_s", watchdog_s)
         self.poll_period = 1.0 / _positive("poll_hz", poll_hz)
         self.reconnect_timeout_s = _positive("reconnect_timeout_s", reconnect_timeout_s)
         if len(backoff_s) != 2:
-            raise ConfigError(f"glove.dk1.backoff_s: give [first, longest] seconds, got "
-                              f"{backoff_s!r}")
+            raise setting_error("glove.dk1.backoff_s", f"must be [first, longest] seconds, got "
+                                f"{backoff_s!r}")
         self.backoff_s = (_positive("backoff_s", backoff_s[0]), _positive("backoff_s", backoff_s[1]))
         self.record_path = Path(record_path) if record_path is not None else None
         self._framer = Framer(max_frame_len)
@@ -144,6 +156,7 @@ class DK1Source(GloveSource):
         self._armed_at: float | None = None  # watchdog armed since (monotonic s)
         self.device_path: str | None = None  #: the port in use
         self.device_id: str | None = None  #: the glove's answer to {I}
+        self.constants: str | None = None  #: its answer to {C} ("" when it gave none)
         self.mode_in_use: str | None = None  #: "stream" or "poll" once started
 
     # -- GloveSource -------------------------------------------------------------------
@@ -202,8 +215,10 @@ class DK1Source(GloveSource):
 
     def describe(self) -> str:
         """E.g. 'SenseGlove DK1 <id> on /dev/ttyACM0, stream mode, parser dk1-text-v0 (UNVERIFIED)'."""
+        constants = (f"constants {self.constants!r}" if self.constants else
+                     "no answer to {C}" if self.constants == "" else "constants not asked yet")
         return (f"SenseGlove DK1 {self.device_id} on {self.device_path}, {self.mode_in_use} "
-                f"mode, parser {self.parser.name}")
+                f"mode, parser {self.parser.name}, {constants}")
 
     # -- connection --------------------------------------------------------------------
     def _connect(self) -> None:
@@ -257,6 +272,7 @@ class DK1Source(GloveSource):
                                         name=f"dk1-reader {path}", daemon=True)
         self._thread.start()
         self.device_id = self._probe(path)
+        self.constants = self._ask(CMD_CONSTANTS, min(CONSTANTS_TIMEOUT_S, self.probe_timeout))
         self._start_data()
         with self._state_lock:
             if self._open_failure is not None:
@@ -279,6 +295,15 @@ class DK1Source(GloveSource):
                 "not a DK1, the glove is busy (close SenseCom), or its firmware does not "
                 "answer {I}; unplug and replug it") from None
         return reply.decode("ascii", "replace")
+
+    def _ask(self, command: bytes, timeout: float) -> str:
+        """Send ``command`` and return its ``{...}`` reply, or "" when none comes in time
+        (provenance only: a firmware that does not know the command is not an error)."""
+        self._send(command)
+        try:
+            return self._replies.get(timeout=timeout).decode("ascii", "replace")
+        except Empty:
+            return ""
 
     def _start_data(self) -> None:
         self._armed_at = time.monotonic()

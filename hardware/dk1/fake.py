@@ -165,6 +165,7 @@ class FakeDK1:
         self.period = 1.0 / float(rate_hz)
         self.faults = faults
         self.device_id = device_id
+        self.constants = "fake constants: 5 fingers x 4 links, rad"  #: answer to {C} ("" = none)
         self.supports_streaming = streaming
         self.keep_log = keep_log
         self.imu = np.asarray(imu, dtype=float)
@@ -178,9 +179,16 @@ class FakeDK1:
             self._own_dir = Path(tempfile.mkdtemp(prefix="fake-dk1-"))
             link_path = self._own_dir / "ttyDK1"
         self.path = str(link_path)
+        if not Path(self.path).parent.is_dir():
+            raise ConfigError(f"fake-dk1 --link: folder {Path(self.path).parent} does not exist; "
+                              "create it or choose another path")
         if os.path.lexists(self.path) and not os.path.islink(self.path):
             raise ConfigError(f"fake-dk1 --link: {self.path} exists and is not a link; "
                               "choose another path")
+        if os.path.islink(self.path) and os.path.exists(self.path):
+            raise ConfigError(f"fake-dk1 --link: {self.path} is a link to {os.readlink(self.path)}, "
+                              "which exists; it is left alone: choose another path (a dangling "
+                              "link, e.g. of a fake that was killed, is replaced)")
         self._master: int | None = None
         self._slave: int | None = None
         self._commands = Framer()
@@ -375,6 +383,8 @@ class FakeDK1:
             self.counts.commands += 1
             if frame.body == b"I":
                 self._write(b"{" + self.device_id.encode("ascii") + b"}")
+            elif frame.body == b"C" and self.constants:
+                self._write(b"{" + self.constants.encode("ascii") + b"}")
             elif frame.body == b"S" and self.supports_streaming:
                 self._streaming = True
             elif frame.body == b"s":

@@ -23,7 +23,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
-from core.errors import ConfigError
+from core.settings import setting_error
 
 SENSOR = "sensor"  #: kind of a ``[...]`` frame
 REPLY = "reply"  #: kind of a ``{...}`` frame
@@ -68,8 +68,8 @@ class Framer:
 
     def __init__(self, max_len: int = DEFAULT_MAX_LEN):
         if int(max_len) < 2:
-            raise ConfigError(f"glove.dk1.max_frame_len: {max_len} is too small; use at least "
-                              f"{DEFAULT_MAX_LEN // 4} bytes (a packet is about 200)")
+            raise setting_error("glove.dk1.max_frame_len", f"must be at least {DEFAULT_MAX_LEN // 4} "
+                                f"bytes (a packet is about 200), got {max_len!r}")
         self.max_len = int(max_len)
         self.counts = FramerCounts()
         self._kind: str | None = None  # kind of the open frame, None between frames

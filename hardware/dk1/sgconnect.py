@@ -23,7 +23,7 @@ import ctypes.util
 import threading
 import time
 
-from core.errors import ConfigError
+from core.settings import setting_error
 from hardware.dk1.driver import DK1Frame
 from hardware.dk1.parser import FrameParser, TextFrameParser
 from hardware.errors import GloveNotFound, ParseError, SGConnectUnavailable
@@ -102,14 +102,18 @@ class SGConnectSource(GloveSource):
     """The DK1 through libsgconnect. ``device_address`` as SenseCom shows it; times in s."""
 
     name = "dk1-sgconnect"
+    label = "SenseGlove DK1 through the vendor's libsgconnect"
+    settings_help = {"device_address": "the glove's address as SenseCom shows it",
+                     "library_path": "libsgconnect to load (found on the library path when not given)"}
 
     def __init__(self, device_address: str, *, library_path: str | None = None,
                  parser: FrameParser | None = None, poll_hz: float = 100.0,
                  watchdog_s: float = 2.0, reconnect_timeout_s: float = 10.0,
                  gap_s: float = DEFAULT_GAP_S, buffer_frames: int = 60_000):
         if not poll_hz > 0 or not watchdog_s > 0 or not reconnect_timeout_s > 0:
-            raise ConfigError("glove.sgconnect: poll_hz, watchdog_s and reconnect_timeout_s "
-                              "must be positive")
+            given = {"poll_hz": poll_hz, "watchdog_s": watchdog_s, "reconnect_timeout_s": reconnect_timeout_s}
+            bad = next(k for k, v in given.items() if not v > 0)
+            raise setting_error(f"glove.sgconnect.{bad}", f"must be positive, got {given[bad]!r}")
         self.lib = SGConnectLibrary(library_path)
         self.device_address = device_address
         self.parser = parser if parser is not None else TextFrameParser()

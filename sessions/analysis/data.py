@@ -7,10 +7,10 @@ sample, cursor in game units, joint angles in rad), its start and target (indice
 
 Choices:
 
-- Session files: a trial is a row of ``/trials`` whose ``interrupted`` flag is 0; its samples
-  are the ``/stream`` rows with that trial index and a time stamp at or after the row's
-  ``t_start`` (an interrupted attempt of the same trial comes earlier and is left out). SoT
-  and RE are the recorded values. FME per trial is the particle filter's estimate
+- Session files: the completed trials with their samples as
+  :func:`sessions.completed_trials.completed_trials` reads them (a row of ``/trials`` whose
+  ``interrupted`` flag is 0; its ``/stream`` rows from the row's ``t_start`` on). SoT and RE
+  are the recorded values; reading stops at the first trial without samples. FME per trial is the particle filter's estimate
   (``/estimates/fme_mean``) when every trial has one, otherwise the simulated participant's
   true FME (``/truth/fme``), otherwise none.
 - ``.mat`` data: block b, trial j of ``data_all``; W = C Phi^+ (C is not exactly W Phi in that
@@ -21,7 +21,6 @@ Choices:
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -29,7 +28,10 @@ import numpy as np
 
 from core.errors import SessionFileError
 from core.game import TARGETS, reach_error, straightness, target_index
+from hardware.errors import MatDataError
+from hardware.public_mat import read_public_mat
 from sessions.analysis.extras import AnalysisError
+from sessions.completed_trials import completed_trials
 
 MAT_GROUP = "random"  #: group of the public .mat participant (a random target sequence)
 
@@ -73,6 +75,7 @@ class Participant:
     trials: list[Trial] = field(default_factory=list)
     fme: np.ndarray | None = None
     fme_kind: str = ""
+    session_id: str = ""  #: the file's session_id (or its identity attributes in older files)
 
     @property
     def n_joints(self) -> int:
@@ -89,33 +92,19 @@ def unique_times(t: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndar
 
 
 def load_mat(path: str | Path) -> Participant:
-    """The public Kamboj et al. participant: ``data_save`` with C, Phi and data_all (blocks x trials)."""
-    from scipy.io import loadmat
-
-    path = Path(path)
+    """The public Kamboj et al. participant (:func:`hardware.public_mat.read_public_mat`)."""
     try:
-        data = loadmat(path, squeeze_me=True, struct_as_record=False)["data_save"]
-        C = np.asarray(data.C, dtype=float)
-        phi = np.asarray(data.Phi, dtype=float)
-        grid = np.atleast_2d(np.asarray(data.data_all, dtype=object))
-    except (KeyError, AttributeError, ValueError, NotImplementedError, OSError) as exc:
-        raise AnalysisError(f"{path} is not the Kamboj et al. data (a struct data_save with C, Phi "
-                            f"and data_all): {exc}") from None
-    if phi.shape[0] != 4 or C.shape != (2, phi.shape[1]):
-        raise AnalysisError(f"{path}: C {C.shape} and Phi {phi.shape} do not fit together")
+        data = read_public_mat(path)
+    except MatDataError as exc:
+        raise AnalysisError(str(exc)) from None
     trials = []
-    for b in range(grid.shape[0]):
-        for j in range(grid.shape[1]):
-            tr = grid[b, j]
-            q = np.asarray(tr.q, dtype=float).T
-            x = np.asarray(tr.x, dtype=float).T
-            t = np.asarray(tr.time, dtype=float).ravel()
-            t = t - t[0]
-            start, target = target_index(tr.startPt), target_index(tr.endPt)
-            trials.append(Trial(len(trials), b, start, target, t, x, q,
-                                straightness(x, TARGETS[start], TARGETS[target]),
-                                reach_error(t, x, TARGETS[target])))
-    return Participant(path.stem, MAT_GROUP, path, C, phi, C @ np.linalg.pinv(phi), trials)
+    for tr in data.trials:
+        t = tr.t - tr.t[0]
+        start, target = target_index(tr.start), target_index(tr.target)
+        trials.append(Trial(len(trials), tr.block, start, target, t, tr.x, tr.q,
+                            straightness(tr.x, TARGETS[start], TARGETS[target]),
+                            reach_error(t, tr.x, TARGETS[target])))
+    return Participant(data.path.stem, MAT_GROUP, data.path, data.C, data.phi, data.W(), trials)
 
 
 FME_SOURCES = ("auto", "estimated", "true")
@@ -138,25 +127,12 @@ def load_session(path: str | Path, fme: str = "auto") -> Participant:
                             "before calibration finished; leave it out of the analysis")
     if not tr or not st:
         raise AnalysisError(f"{path} holds no trials; leave it out of the analysis")
-    n_rows = data.rows("trials")
-    interrupted = np.asarray(tr.get("interrupted", np.zeros(n_rows)), dtype=bool)
-    s_trial = np.asarray(st["trial"])
-    s_t, s_q, s_x = np.asarray(st["t"]), np.asarray(st["q"]), np.asarray(st["x"])
-    order = np.argsort(s_trial, kind="stable")
-    sorted_trial = s_trial[order]
     trials = []
-    for row in np.flatnonzero(~interrupted):
-        k = len(trials)
-        lo, hi = np.searchsorted(sorted_trial, [k, k + 1])
-        idx = order[lo:hi]
-        idx = idx[s_t[idx] >= tr["t_start"][row] - 1e-9]
-        if len(idx) == 0:
-            data.problems.append(f"trial {k + 1} has no samples in /stream")
+    for trial in completed_trials(data)[0]:
+        if len(trial.t) == 0:
             break  # a crash cut the stream short; later rows cannot be complete either
-        t = s_t[idx] - s_t[idx[0]]
-        start, target = target_index(tr["start"][row]), target_index(tr["target"][row])
-        trials.append(Trial(k, int(tr["block"][row]), start, target, t, s_x[idx], s_q[idx],
-                            float(tr["sot"][row]), float(tr["re"][row])))
+        trials.append(Trial(trial.order, trial.block, trial.start, trial.target, trial.t - trial.t[0],
+                            trial.x, trial.q, trial.sot, trial.re))
     if not trials:
         raise AnalysisError(f"{path} holds no completed trials; leave it out of the analysis")
     fme_values, kind = None, ""
@@ -169,7 +145,10 @@ def load_session(path: str | Path, fme: str = "auto") -> Participant:
         fme_values, kind = np.asarray(truth["fme"], dtype=float)[:len(trials)], "true"
     name = str(data.attrs.get("participant", "") or path.stem)
     group = str(data.attrs.get("curriculum", "") or "unknown")
-    return Participant(name, group, path, C, phi, W, trials, fme_values, kind)
+    a = data.attrs
+    session_id = str(a.get("session_id") or "|".join(str(a.get(k, "")) for k in (
+        "created_utc", "participant", "seed", "curriculum")))
+    return Participant(name, group, path, C, phi, W, trials, fme_values, kind, session_id)
 
 
 def load(path: str | Path, fme: str = "auto") -> Participant:
@@ -188,12 +167,34 @@ def load(path: str | Path, fme: str = "auto") -> Participant:
         raise AnalysisError(f"{path}: the session file lacks what the analysis needs ({exc})") from None
 
 
-def load_many(paths, fme: str = "auto") -> list[Participant]:
-    """Load every input; participants sharing a pseudonym (simulated sessions all start as
-    P001) are told apart by their file name, "P001/run3"."""
+def drop_duplicate_sessions(parts: list[Participant], notes: list | None = None) -> list[Participant]:
+    """One participant per session: files with the same ``session_id`` (a copy of a file, or an
+    interrupted file and its resumed continuation) are merged into the one with the most
+    trials; each merge is reported in ``notes``."""
+    best: dict[str, Participant] = {}
+    for p in parts:
+        if not p.session_id:
+            best[f"{id(p)}"] = p
+            continue
+        kept = best.setdefault(p.session_id, p)
+        if kept is not p:
+            winner, loser = (p, kept) if len(p.trials) > len(kept.trials) else (kept, p)
+            best[p.session_id] = winner
+            if notes is not None:
+                notes.append(f"duplicate session: {loser.source} is the same session as "
+                             f"{winner.source} (session_id {p.session_id}); counted once, from "
+                             f"{winner.source.name} ({len(winner.trials)} trials)")
+    keep = {id(p) for p in best.values()}
+    return [p for p in parts if id(p) in keep]
+
+
+def load_many(paths, fme: str = "auto", notes: list | None = None) -> list[Participant]:
+    """Load every input, one participant per session (duplicates are merged and reported in
+    ``notes``, see :func:`drop_duplicate_sessions`); participants sharing a pseudonym
+    (simulated sessions all start as P001) are told apart by their file name, "P001/run3"."""
     if fme not in FME_SOURCES:
         raise AnalysisError(f"the FME source must be one of {', '.join(FME_SOURCES)}, got {fme!r}")
-    parts = [load(p, fme) for p in paths]
+    parts = drop_duplicate_sessions([load(p, fme) for p in paths], notes)
     if not parts:
         raise AnalysisError("no input files given")
     names = [p.name for p in parts]
@@ -210,8 +211,3 @@ def load_many(paths, fme: str = "auto") -> list[Participant]:
 def block_count(participants) -> int:
     """Largest number of blocks any participant played."""
     return max((max(t.block for t in p.trials) + 1 for p in participants), default=0)
-
-
-def trial_duration(trial: Trial) -> float:
-    """Seconds from the first to the last sample of a trial."""
-    return float(trial.t[-1] - trial.t[0]) if len(trial.t) else math.nan

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from core.intervals import mean_ci
 from sessions.analysis import stats, ucm
 from sessions.analysis.data import Participant, block_count, load_many
 from sessions.analysis.extras import AnalysisError, require
@@ -88,9 +89,9 @@ def ucm_tables(participants: list[Participant], options: AnalysisOptions):
     for (group, phase), cs in curves.items():
         arr = np.stack(cs)
         for i, t in enumerate(tau):
-            mean, lo, hi = stats.mean_ci(arr[:, i])
-            curve_rows.append({"group": group, "phase": phase, "tau": t, "mean": mean, "ci_lo": lo,
-                               "ci_hi": hi, "n": len(cs)})
+            mean, half = mean_ci(arr[:, i])
+            curve_rows.append({"group": group, "phase": phase, "tau": t, "mean": mean,
+                               "ci_lo": mean - half, "ci_hi": mean + half, "n": len(cs)})
     return pd.DataFrame(pair_rows), pd.DataFrame(total_rows), pd.DataFrame(curve_rows)
 
 
@@ -140,10 +141,10 @@ def _bar_ci(ax, k, i, n_groups, width, vals, color, label, alpha, capsize) -> fl
     """Bar ``i`` of ``n_groups`` in the cluster at x = ``k``: the mean of ``vals`` with its 95 %
     interval as an error bar (none when it is undefined). Returns the bar's x position."""
     xpos = k + (i - (n_groups - 1) / 2) * width
-    mean, lo, hi = stats.mean_ci(vals)
+    mean, half = mean_ci(vals)
     ax.bar(xpos, mean, width * 0.9, color=color, alpha=alpha, label=label)
-    if np.isfinite(lo):
-        ax.errorbar(xpos, mean, yerr=[[mean - lo], [hi - mean]], color="k", lw=1, capsize=capsize)
+    if np.isfinite(half):
+        ax.errorbar(xpos, mean, yerr=[[half], [half]], color="k", lw=1, capsize=capsize)
     return xpos
 
 
@@ -330,9 +331,10 @@ def report_markdown(result: AnalysisResult, options: AnalysisOptions, files: dic
             row = [g]
             for phase in (1, 2):
                 v = tot[(tot["group"] == g) & (tot["phase"] == phase)]["total_fraction"].to_numpy()
-                mean, lo, hi = stats.mean_ci(v)
+                mean, half = mean_ci(v)
                 row.append("n/a" if not len(v) else
-                           f"{mean:.3f} [{lo:.3f}, {hi:.3f}] (n={len(v)})" if np.isfinite(lo) else f"{mean:.3f} (n={len(v)})")
+                           f"{mean:.3f} [{mean - half:.3f}, {mean + half:.3f}] (n={len(v)})"
+                           if np.isfinite(half) else f"{mean:.3f} (n={len(v)})")
             rows.append(row)
         out += ["Total fraction of V_UCM, mean [95 % CI]:", "",
                 _md_table(["group", "phase 1", "phase 2"], rows), ""]
@@ -379,7 +381,9 @@ def run(paths, out_dir, options: AnalysisOptions | None = None) -> AnalysisResul
         raise AnalysisError("--grid must be >= 2, --window >= 1, --min-trials >= 2 and --smooth >= 1")
     if not options.thresholds or any(not 0 < t < math.inf for t in options.thresholds):
         raise AnalysisError("--thresholds must be positive numbers")
-    participants = load_many(paths, options.fme)
+    duplicates: list[str] = []
+    participants = load_many(paths, options.fme, duplicates)
     result = analyze(participants, options)
+    result.notes[:0] = duplicates
     write_report(result, out_dir, options)
     return result

@@ -17,7 +17,7 @@ Choices (the paper is terse here):
   the number of trials of that pair so far (``count="pair"``); pairs that never get there are
   left out (and counted). Model ``trials ~ C(group)`` with a random intercept per participant
   (repeated over target pairs), REML.
-- 95 % intervals of the mean curves: Student t over participants (statsmodels DescrStatsW).
+- 95 % intervals of the mean curves: Student t over participants (:func:`core.intervals.mean_ci`).
 """
 from __future__ import annotations
 
@@ -26,6 +26,7 @@ import warnings
 
 import numpy as np
 
+from core.intervals import mean_ci
 from sessions.analysis.data import Participant
 
 THRESHOLDS = (0.24, 0.29, 0.34, 0.39)  #: the paper's SoT thresholds
@@ -48,29 +49,14 @@ def trial_frame(participants: list[Participant]):
     return pd.DataFrame(rows)
 
 
-def mean_ci(values: np.ndarray, alpha: float = 0.05) -> tuple[float, float, float]:
-    """Mean and two-sided (1 - alpha) t interval of a 1-D sample (NaN bounds for n < 2)."""
-    from statsmodels.stats.weightstats import DescrStatsW
-
-    values = np.asarray(values, dtype=float)
-    values = values[np.isfinite(values)]
-    if len(values) == 0:
-        return math.nan, math.nan, math.nan
-    if len(values) < 2:
-        return float(values[0]), math.nan, math.nan
-    d = DescrStatsW(values)
-    lo, hi = d.tconfint_mean(alpha=alpha)
-    return float(d.mean), float(lo), float(hi)
-
-
 def curves(frame, value: str = "sot"):
     """Per group and trial: mean of ``value`` over participants, its 95 % t interval and n."""
     import pandas as pd
 
     rows = []
     for (group, trial), cell in frame.groupby(["group", "trial"], sort=False):
-        mean, lo, hi = mean_ci(cell[value].to_numpy())
-        rows.append({"group": group, "trial": int(trial), "mean": mean, "ci_lo": lo, "ci_hi": hi,
+        mean, half = mean_ci(cell[value].to_numpy())
+        rows.append({"group": group, "trial": int(trial), "mean": mean, "ci_lo": mean - half, "ci_hi": mean + half,
                      "n": int(cell[value].notna().sum())})
     out = pd.DataFrame(rows)
     order = {g: i for i, g in enumerate(group_order(out["group"]))}
@@ -78,10 +64,11 @@ def curves(frame, value: str = "sot"):
                            ignore_index=True)
 
 
-def trials_to_threshold(trial_numbers: np.ndarray, sot: np.ndarray, threshold: float,
+def trials_to_sot_threshold(trial_numbers: np.ndarray, sot: np.ndarray, threshold: float,
                         window: int = WINDOW) -> float:
     """Session trial number at which the mean SoT of the last ``window`` trials (of one pair, in
-    order) first falls below ``threshold``; NaN if it never does."""
+    order) first falls below ``threshold``; NaN if it never does (the studies' FME criterion is
+    :func:`sessions.study.trials_to_fme_threshold`)."""
     sot = np.asarray(sot, dtype=float)
     if len(sot) < window:
         return math.nan
@@ -105,7 +92,7 @@ def threshold_frame(frame, thresholds=THRESHOLDS, window: int = WINDOW, count: s
         numbers = cell["trial"].to_numpy() if count == "session" else np.arange(1, len(cell) + 1)
         for th in thresholds:
             rows.append({"participant": part, "group": group, "pair": pair, "threshold": th,
-                         "trials": trials_to_threshold(numbers, cell["sot"].to_numpy(), th, window)})
+                         "trials": trials_to_sot_threshold(numbers, cell["sot"].to_numpy(), th, window)})
     return pd.DataFrame(rows)
 
 

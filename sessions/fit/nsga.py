@@ -360,11 +360,5 @@ def total_generations(settings: FitSettings) -> int:
     return settings.runs * (settings.exploration.generations + settings.exploitation.generations)
 
 
-def expected_evaluations(settings: FitSettings) -> int:
-    """Rough number of model evaluations of a fit (without the front resampling)."""
-    ex, ep = settings.exploration, settings.exploitation
-    return settings.runs * (ex.generations * ex.population + ep.generations * ep.population)
-
-
 __all__ = ["PhaseSettings", "FitSettings", "FitRun", "FitResult", "EXPLORATION", "EXPLOITATION",
            "BOUNDS", "run_nsga2", "select", "fit", "mean_params"]

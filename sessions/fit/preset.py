@@ -27,12 +27,14 @@ def _software_version() -> str:
 
 
 def preset_document(name: str, params, *, description: str, provenance: str, a: float = 10.0,
-                    dt: float = 0.01, w_hat0=W_HAT_0_KAMBOJ, fit_table: dict | None = None) -> dict:
-    """The TOML mapping of a preset."""
+                    dt: float = 0.01, w_hat0=W_HAT_0_KAMBOJ, initial: dict | None = None,
+                    fit_table: dict | None = None) -> dict:
+    """The TOML mapping of a preset; its ``[initial]`` table is ``initial`` where given (e.g. a
+    misaligned start, :meth:`core.presets.InitialEstimate.as_table`), else ``w_hat = w_hat0``."""
     doc = {
         "preset": {"name": name, "description": description, "provenance": provenance},
         "params": {**{k: float(v) for k, v in zip(NAMES, params)}, "a": float(a), "dt": float(dt)},
-        "initial": {"w_hat": np.asarray(w_hat0, dtype=float).tolist()},
+        "initial": initial or {"w_hat": np.asarray(w_hat0, dtype=float).tolist()},
         "sensor": {"noise_rad": 0.003},
     }
     if fit_table:

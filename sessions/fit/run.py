@@ -10,7 +10,6 @@ preset records and the command prints.
 from __future__ import annotations
 
 import re
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -19,7 +18,7 @@ import numpy as np
 from core.errors import ConfigError
 from sessions.analysis.data import load_many
 from sessions.analysis.extras import require
-from sessions.distributed import make_executor, task_seed
+from sessions.distributed import make_executor, progress_bar, task_seed
 from sessions.fit import nsga
 from sessions.fit.objective import NAMES, FitData, mean_objectives, prepare
 from sessions.fit.preset import fit_table, preset_document, write_preset
@@ -107,15 +106,7 @@ def fit_files(paths, out, settings: nsga.FitSettings, *, verify: int = 10, sched
         report.executor = ex.describe()
         log(f"fitting {len(datas)} participant(s) on {report.executor}: {settings.describe()}")
         for data in datas:
-            bar = None
-            if progress:
-                try:
-                    from tqdm import tqdm
-
-                    bar = tqdm(total=nsga.total_generations(settings), desc=f"fit {data.name}",
-                               unit="gen", file=sys.stderr, dynamic_ncols=True)
-                except ImportError:
-                    bar = None
+            bar = progress_bar(nsga.total_generations(settings), f"fit {data.name}", progress, unit="gen")
             ref = [getattr(compare.params, k) for k in NAMES] if compare is not None else None
             try:
                 result = nsga.fit(data, settings, ex, on_generation=(lambda g: bar.update(1)) if bar else None,
@@ -128,7 +119,7 @@ def fit_files(paths, out, settings: nsga.FitSettings, *, verify: int = 10, sched
                                          settings.carry_x)
             compared = paper = None
             if compare is not None:
-                compared = evaluate_on_seeds(ex, data, ref, seeds, compare.params.a, compare.w_hat0.tolist(),
+                compared = evaluate_on_seeds(ex, data, ref, seeds, compare.params.a, compare.w_hat0(data.W).tolist(),
                                              settings.carry_x)
             if result.rule != "paper":
                 paper = evaluate_on_seeds(ex, data, result.paper_params, seeds, settings.a, settings.w_hat0,
@@ -185,14 +176,14 @@ def mean_of_presets(preset_paths, out, name: str | None = None) -> Path:
         raise ConfigError("--mean-of needs at least two presets")
     base = presets[0]
     for p in presets[1:]:
-        if (p.params.a, p.params.dt) != (base.params.a, base.params.dt) or not np.allclose(p.w_hat0, base.w_hat0):
+        if (p.params.a, p.params.dt, p.initial) != (base.params.a, base.params.dt, base.initial):
             raise ConfigError(f"preset {p.name} has another a, dt or W_hat(0) than {base.name}; "
                               "a mean model needs them equal")
     params = nsga.mean_params([[getattr(p.params, k) for k in NAMES] for p in presets])
     prov = (f"Population mean model: arithmetic mean of the parameters of the presets "
             f"{', '.join(p.name for p in presets)} (curriculum-console fit --mean-of).")
     doc = preset_document(name or "fit-mean", params, description=f"Mean HML model of {len(presets)} presets",
-                          provenance=prov, a=base.params.a, dt=base.params.dt, w_hat0=base.w_hat0,
+                          provenance=prov, a=base.params.a, dt=base.params.dt, initial=base.initial.as_table(),
                           fit_table={"members": [{"name": p.name, "params": [getattr(p.params, k) for k in NAMES]}
                                                  for p in presets]})
     return write_preset(out, doc, header="Population mean HML model; see [preset].provenance.")

@@ -41,7 +41,7 @@ def test_fit_writes_a_preset_that_loads_with_its_provenance(tmp_path, synthetic_
     assert set(doc["fit"]["objectives"]) == {"f_RE", "f_SoT", "f_TE"} and len(doc["fit"]["verify_seeds"]) == 2
     printed = capsys.readouterr().out
     assert "kamboj2024-s01 on the same seeds" in printed and f"f_RE {doc['fit']['objectives']['f_RE']:.4f}" in printed
-    np.testing.assert_allclose(preset.w_hat0, [[0, 0, 1e-4, 0], [0, 0, 0, 1e-4]])
+    np.testing.assert_allclose(preset.w_hat0(None), [[0, 0, 1e-4, 0], [0, 0, 0, 1e-4]])
 
 
 def test_several_files_give_their_fits_and_the_mean_model(tmp_path):
@@ -87,11 +87,14 @@ def test_fit_mistakes_are_one_line(tmp_path, capsys, synthetic_participant):
              (["--out", str(tmp_path / "m.toml"), "--bounds", "kp=0:1"], "--bounds names 'kp'"),
              (["--out", str(tmp_path / "no" / "m.toml")], "does not exist"),
              (["--out", str(tmp_path / "m.toml"), "--init", "kamboj2024-s01", "--bounds", "gamma=0.1:0.2"],
-              "gamma outside the search box")]
+              "gamma outside the search box"),
+             (["--out", str(tmp_path / "kept.toml")], "exists; choose another --out or pass --force")]
+    (tmp_path / "kept.toml").write_text("# a preset of the lab's\n")
     for extra, text in cases:
         assert main(["fit", str(path), *extra, "--threads", "--quiet"]) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and text in err, err
+    assert (tmp_path / "kept.toml").read_text() == "# a preset of the lab's\n"  # not overwritten
     assert main(["fit", "--out", str(tmp_path / "m.toml")]) == 2
     assert "needs session files" in capsys.readouterr().err
     assert main(["fit", str(path), "--out", str(tmp_path / "m.toml"), "--select", "compare", "--threads"]) == 2

@@ -152,4 +152,7 @@ def test_the_reduced_cursor_matches_the_joint_space_model_in_distribution():
     cj, cr, cb = (np.cov(a.T) for a in (joint, reduced, bare))
     np.testing.assert_allclose(np.diag(cr), np.diag(cj), rtol=0.12)  # sampling error of a variance: ~3 %
     assert abs(cr[0, 1] - cj[0, 1]) < 0.1 * np.sqrt(cj[0, 0] * cj[1, 1])
-    assert np.all(np.diag(cb) < 0.75 * np.diag(cj))  # the synergies alone miss the residual's spread
+    # the synergies alone miss the residual's spread: in total by a quarter, and on each axis by
+    # far more than a variance's sampling error (SE ~ sqrt(2 / runs) = 2.2 % of it)
+    assert np.trace(cb) < 0.75 * np.trace(cj)
+    assert np.all(np.diag(cb) < (1 - 6 * np.sqrt(2 / runs)) * np.diag(cj))

@@ -8,6 +8,7 @@ import pytest
 pd = pytest.importorskip("pandas", reason="the stats extra (pandas, statsmodels) is not installed")
 pytest.importorskip("statsmodels", reason="the stats extra (pandas, statsmodels) is not installed")
 
+from core.intervals import mean_ci  # noqa: E402
 from sessions.analysis import stats  # noqa: E402
 
 
@@ -15,11 +16,11 @@ def test_trials_to_threshold_uses_the_moving_mean_of_the_pairs_trials():
     trials = np.array([3, 7, 8, 15, 20, 31])
     sot = np.array([0.5, 0.3, 0.2, 0.25, 0.1, 0.4])
     # moving means of 3: (0.333, 0.25, 0.183, 0.25) ending at trials 8, 15, 20, 31
-    assert stats.trials_to_threshold(trials, sot, 0.24, window=3) == 20
-    assert stats.trials_to_threshold(trials, sot, 0.26, window=3) == 15
-    assert stats.trials_to_threshold(trials, sot, 0.26, window=1) == 8
-    assert math.isnan(stats.trials_to_threshold(trials, sot, 0.1, window=3))
-    assert math.isnan(stats.trials_to_threshold(trials[:2], sot[:2], 0.9, window=3))  # too few trials
+    assert stats.trials_to_sot_threshold(trials, sot, 0.24, window=3) == 20
+    assert stats.trials_to_sot_threshold(trials, sot, 0.26, window=3) == 15
+    assert stats.trials_to_sot_threshold(trials, sot, 0.26, window=1) == 8
+    assert math.isnan(stats.trials_to_sot_threshold(trials, sot, 0.1, window=3))
+    assert math.isnan(stats.trials_to_sot_threshold(trials[:2], sot[:2], 0.9, window=3))  # too few trials
 
 
 def test_threshold_frame_is_per_participant_and_ordered_pair():
@@ -34,7 +35,8 @@ def test_threshold_frame_is_per_participant_and_ordered_pair():
 
 def test_mean_ci_is_the_student_t_interval():
     v = np.array([1.0, 2.0, 4.0, 7.0])
-    mean, lo, hi = stats.mean_ci(v)
+    mean, half_width = mean_ci(v)
+    lo, hi = mean - half_width, mean + half_width
     half = 3.182446305284263 * np.std(v, ddof=1) / 2  # t(0.975, 3)
     assert mean == pytest.approx(3.5) and lo == pytest.approx(3.5 - half) and hi == pytest.approx(3.5 + half)
 

@@ -2,9 +2,11 @@
 configuration, and a helper that clicks through the calibration wizard as an experimenter."""
 from __future__ import annotations
 
+import gc
+
 import pytest
-from PySide6.QtCore import Qt
-from PySide6.QtWidgets import QWizard
+from PySide6.QtCore import QEvent, Qt
+from PySide6.QtWidgets import QApplication, QWizard
 
 SHORT_SESSION = """\
 [session]
@@ -26,6 +28,23 @@ realtime = false
 [curriculum.settings]
 samples = 8                 # P = 4 as in the paper, fewer Monte Carlo samples: a quick test
 """
+
+
+@pytest.fixture(autouse=True)
+def garbage_collected_in_the_gui_thread(qapp):
+    """As in the console (:func:`console.gui.app.collect_garbage_in_gui_thread`): during a GUI
+    test only the GUI thread collects garbage. Afterwards the test's windows are deleted and
+    their cycles collected here, in the GUI thread, before automatic collection is back for
+    the tests without Qt; a worker thread collecting them later could deadlock with Qt."""
+    from console.gui.app import collect_garbage_in_gui_thread
+
+    collector = collect_garbage_in_gui_thread()
+    yield
+    collector.timer.stop()
+    QApplication.processEvents()
+    QApplication.sendPostedEvents(None, QEvent.DeferredDelete)
+    gc.collect()
+    gc.enable()
 
 
 @pytest.fixture
@@ -60,6 +79,7 @@ def set_up(qtbot, window, config_path, out_path, pseudonym="P042"):
     form.config_path.clear()
     qtbot.keyClicks(form.config_path, str(config_path))
     qtbot.keyClick(form.config_path, Qt.Key_Return)
+    assert "Loaded" in form.message.text(), form.message.text()  # a refused file would go unseen
     form.pseudonym.clear()
     qtbot.keyClicks(form.pseudonym, pseudonym)
     form.output.clear()
@@ -110,3 +130,19 @@ def trials_shown(panel) -> int:
     holds no data at all)."""
     k = panel.plots.re_points.getData()[0]
     return 0 if k is None else len(k)
+
+
+def damage_chunk(path, dataset: str, chunk: int = 0) -> None:
+    """Scramble the stored bytes of one chunk of ``dataset`` in the session file at ``path``
+    (up to 4 KiB, the 4-byte checksum at its end kept), as a bad disk sector would: its
+    Fletcher-32 checksum then fails."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        info = f[dataset].id.get_chunk_info(chunk)
+    n = min(info.size - 4, 4096)
+    with open(path, "r+b") as raw:
+        raw.seek(info.byte_offset)
+        scrambled = bytes(b ^ 0x5A for b in raw.read(n))
+        raw.seek(info.byte_offset)
+        raw.write(scrambled)

@@ -47,7 +47,7 @@ def test_inspect_a_damaged_file_says_what_is_missing(tmp_path):
     bad.write_bytes(bytes(data))
     res = cli("inspect", str(bad))
     assert res.returncode == 0, res.stderr
-    assert "problem:" in res.stdout and "cannot be read" in res.stdout
+    assert "problem:" in res.stdout and "are lost (a chunk fails its checksum)" in res.stdout
     assert "participant P001" in res.stdout
     assert d.rows("trials") == 6
     # a file cut off (copy interrupted): one clear line, no traceback
@@ -78,3 +78,22 @@ def test_existing_output_is_not_overwritten_without_force(tmp_path):
     out.write_bytes(b"precious")
     assert_one_line_error(cli("simulate", "--out", str(out)), "--force")
     assert out.read_bytes() == b"precious"
+
+
+def test_zero_blocks_is_refused_with_or_without_trials(tmp_path):
+    for extra in (["--blocks", "0"], ["--blocks", "0", "--trials", "60"]):
+        res = cli("simulate", *extra, "--out", str(tmp_path / "a.h5"), "--quiet")
+        assert res.returncode == 2 and "'protocol.blocks' must be an integer in [1, 100], got 0" in res.stderr
+        assert not (tmp_path / "a.h5").exists()
+
+
+def test_inspect_says_a_session_without_the_filter_has_no_estimates_by_choice(tmp_path):
+    config = tmp_path / "nofilter.toml"
+    config.write_text("[estimator]\nenabled = false\n")
+    out = tmp_path / "nf.h5"
+    assert cli("simulate", "--trials", "3", "--blocks", "1", "--config", str(config), "--out", str(out),
+               "--quiet").returncode == 0
+    res = cli("inspect", str(out))
+    assert res.returncode == 0, res.stderr
+    assert "estimates: none (recorded with [estimator] enabled = false)" in res.stdout
+    assert "estimates: missing" not in res.stdout

@@ -40,3 +40,18 @@ def test_a_bad_flag_is_one_line_and_status_2():
     assert proc.stderr.strip().splitlines() == [
         "curriculum-console: error: fake-dk1 --truncate-rate: 1.5 is not a probability "
         "between 0 and 1"]
+
+
+def test_link_mistakes_are_one_line_and_leave_existing_links_alone(tmp_path):
+    proc = subprocess.run([*CLI, "--link", str(tmp_path / "no" / "glove")], capture_output=True,
+                          text=True, timeout=60)
+    assert proc.returncode == 2 and proc.stderr.strip().splitlines() == [
+        f"curriculum-console: error: fake-dk1 --link: folder {tmp_path / 'no'} does not exist; "
+        "create it or choose another path"]
+    target = tmp_path / "real-device"
+    target.write_text("")
+    link = tmp_path / "glove"
+    link.symlink_to(target)
+    proc = subprocess.run([*CLI, "--link", str(link)], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "is a link to" in proc.stderr and "Traceback" not in proc.stderr
+    assert link.is_symlink() and link.resolve() == target  # still there, still pointing there

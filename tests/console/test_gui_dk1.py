@@ -18,11 +18,12 @@ from hardware.dk1.fake import FakeDK1  # noqa: E402
 POSTURES = ["A", "B", "C", "D", "E", "F"]
 
 
-def dk1_config(path, port):
+def dk1_config(path, port, trials=2, watchdog_s=2.0):
+    """A DK1 session TOML: 1 block of ``trials`` trials of at most 0.3 s, six postures."""
     path.write_text(f"""\
 [protocol]
 blocks = 1
-trials_per_block = 2
+trials_per_block = {trials}
 familiarization_s = 0.3
 max_trial_s = 0.3
 
@@ -38,6 +39,7 @@ source = "dk1"
 [glove.dk1]
 port = "{port}"
 mode = "stream"
+watchdog_s = {watchdog_s}
 
 [estimator]
 enabled = false

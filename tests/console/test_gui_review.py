@@ -10,6 +10,7 @@ from sessions import config as cfg
 from sessions.estimation import make_estimator
 from sessions.session_file import read_session
 from sessions.simulate import build_simulated
+from tests.console.conftest import damage_chunk
 
 
 @pytest.fixture(scope="module")
@@ -75,3 +76,49 @@ def test_a_file_that_is_not_a_session_is_refused_and_the_review_stays(qtbot, ses
     assert not w.open_file(bad)
     assert "not a readable HDF5 file" in w.header.text()
     assert len(w.trials) == 6
+
+
+def test_a_damaged_chunk_is_named_and_skipped_and_the_rest_is_shown(qtbot, session_file, tmp_path):
+    bad = tmp_path / "P007-bad-stream.h5"
+    bad.write_bytes(session_file.read_bytes())
+    damage_chunk(bad, "stream/x", chunk=1)
+    w = ReviewWindow(bad)
+    qtbot.addWidget(w)
+    w.show()
+    good = read_session(session_file)
+    header = w.header.text()  # the damaged rows are named, whether the layer drops or fills them
+    assert "P007" in header and "stream/x" in header and ("are lost" in header or "cannot be read" in header)
+    assert len(w.trials) == 6  # every trial's metrics are still there
+    qtbot.mouseClick(w.next_button, Qt.LeftButton)
+    assert f"RE {good.tables['trials']['re'][1]:.3f}" in w.metrics.text()
+    np.testing.assert_allclose(w.skill.fme_mean.getData()[1], good.tables["estimates"]["fme_mean"])
+
+    worse = tmp_path / "P007-bad-trials.h5"
+    worse.write_bytes(session_file.read_bytes())
+    damage_chunk(worse, "trials/interrupted")
+    w.open_file(worse)
+    assert "P007-bad-trials.h5" in w.header.text()
+    assert "no trial can be shown" in w.header.text() or "damaged and not shown" in w.header.text()
+    assert "holds no completed trial" in w.metrics.text() or len(w.trials) < 6
+    np.testing.assert_allclose(w.skill.fme_mean.getData()[1], good.tables["estimates"]["fme_mean"])
+
+
+def test_save_report_writes_the_page_without_blocking_the_window(qtbot, session_file, tmp_path, monkeypatch):
+    from PySide6.QtWidgets import QFileDialog
+
+    w = ReviewWindow(session_file)
+    qtbot.addWidget(w)
+    w.show()
+    folder = tmp_path / "report"
+    monkeypatch.setattr(QFileDialog, "getExistingDirectory", lambda *a, **k: str(folder))
+    qtbot.mouseClick(w.report_button, Qt.LeftButton)
+    assert not w.report_button.isEnabled()  # while the worker writes
+    qtbot.waitUntil(lambda: w.report_status.text().startswith("report written"), timeout=60_000)
+    page = (folder / "report.html").read_text()
+    assert "P007, heuristic curriculum" in page and "6 completed trials in 2 blocks" in page
+    assert (folder / "skill.png").stat().st_size > 0 and w.report_button.isEnabled()
+    (tmp_path / "file").write_text("x")
+    monkeypatch.setattr(QFileDialog, "getExistingDirectory", lambda *a, **k: str(tmp_path / "file"))
+    qtbot.mouseClick(w.report_button, Qt.LeftButton)
+    qtbot.waitUntil(lambda: w.report_status.text().startswith("report not written"), timeout=60_000)
+    assert "is a file; give a folder" in w.report_status.text()

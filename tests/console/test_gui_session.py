@@ -33,6 +33,9 @@ def test_a_whole_session_from_setup_to_saved_file(qtbot, window, short_config, t
     assert "Block 1 done" in panel.message.text()
     assert panel.game.state.message.startswith("Break")
     qtbot.waitUntil(lambda: trials_shown(panel) == 4, timeout=15000)
+    # the block's last estimate arrives during the break, not after the next trial
+    qtbot.waitUntil(lambda: len(panel.plots.fme_mean.getData()[0] if panel.plots.fme_mean.getData()[0]
+                                is not None else []) == 4, timeout=15000)
     qtbot.mouseClick(panel.resume_button, Qt.LeftButton)
     qtbot.waitUntil(lambda: panel.final_status is not None, timeout=30000)
     assert panel.final_status == "completed"

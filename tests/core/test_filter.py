@@ -13,7 +13,7 @@ from core.errors import EstimatorError
 from core.filter import FilterSettings, ParticleFilter
 from core.filter.kernels import fme_cloud, systematic_indices
 from core.filter.particle import sample_steps, weighted_quantile
-from core.filter.random import fill_normal, seed_state, uniform
+from core.random import fill_normal, next_u64, seed_state, uniform
 from core.model import HMLParams, fme, joint_step
 
 PARAMS = HMLParams(0.5, 3.17414901, 2.45812435, 1.30978218, 0.87637697, 0.13695541)
@@ -48,6 +48,62 @@ def test_generator_repeats_for_a_seed_and_uniforms_are_uniform():
     u = np.array([uniform(state) for _ in range(50_000)])
     assert u.min() >= 0 and u.max() < 1
     assert stats.kstest(u, "uniform").pvalue > 1e-3
+
+
+def linear_complexity(bits) -> int:
+    """Berlekamp-Massey over GF(2): the length of the shortest LFSR that produces ``bits``
+    (about len / 2 for random bits)."""
+    s = [int(b) for b in bits]
+    n = len(s)
+    c, b = [1] + [0] * n, [1] + [0] * n
+    L, m = 0, -1
+    for i in range(n):
+        d = s[i]
+        for j in range(1, L + 1):
+            d ^= c[j] & s[i - j]
+        if d:
+            t = c[:]
+            for j in range(n + 1 - (i - m)):
+                c[j + i - m] ^= b[j]
+            if 2 * L <= i:
+                L, m, b = i + 1 - L, i, t
+    return L
+
+
+def xoshiro256_plus_low_bits(seed: int, n: int) -> np.ndarray:
+    """The lowest bit of n words of xoshiro256+ (the scrambler this generator replaced), same
+    state update as :func:`core.random.next_u64`, in plain Python."""
+    state = np.empty(4, dtype=np.uint64)
+    seed_state(seed, state)
+    s0, s1, s2, s3 = (int(v) for v in state)
+    mask = 2**64 - 1
+    out = []
+    for _ in range(n):
+        out.append((s0 + s3) & 1)
+        t = (s1 << 17) & mask
+        s2 ^= s0
+        s3 ^= s1
+        s1 ^= s2
+        s0 ^= s3
+        s2 ^= t
+        s3 = ((s3 << 45) | (s3 >> 19)) & mask
+    return np.array(out)
+
+
+def test_the_low_bits_that_pick_the_ziggurat_layer_are_random():
+    """The ziggurat takes its layer from bits 0-7. In xoshiro256+ the lowest bit is a plain
+    LFSR of degree 256 (linear complexity 256 however many bits one looks at); xoshiro256++'s
+    is not. Also the low byte's frequencies (chi-square) and its lag-1 serial correlation."""
+    state = np.empty(4, dtype=np.uint64)
+    seed_state(11, state)
+    words = np.array([next_u64(state) for _ in range(200_000)], dtype=np.uint64)
+    low = (words & np.uint64(255)).astype(int)
+    assert linear_complexity(low[:1200] & 1) > 550  # random: about 600
+    assert linear_complexity(xoshiro256_plus_low_bits(11, 1200)) <= 260  # the weakness it would catch
+    counts = np.bincount(low, minlength=256)
+    assert stats.chisquare(counts).pvalue > 1e-4
+    r = np.corrcoef(low[:-1], low[1:])[0, 1]
+    assert abs(r) < 4 / np.sqrt(len(low))
 
 
 def test_systematic_resampling_against_searchsorted_and_clamped_at_the_end():
@@ -235,7 +291,11 @@ def test_the_kernel_releases_the_gil(session):
     solo = n / took
 
     def work():
-        pf.update(1, t, q, x, data[0][3])
+        """Filter calls back to back for at least 0.6 s, however fast the kernel has become."""
+        k, t0 = 1, time.perf_counter()
+        while time.perf_counter() - t0 < 0.6:
+            pf.update(k, t, q, x, data[0][3])
+            k += 1
         done.set()
 
     th = threading.Thread(target=work)
@@ -254,7 +314,7 @@ def test_every_kernel_is_compiled_nogil_and_cached():
     from numba.core.registry import CPUDispatcher
 
     import core.filter.kernels as kernels
-    import core.filter.random as rnd
+    import core.random as rnd
 
     for mod in (kernels, rnd):
         for name, obj in vars(mod).items():

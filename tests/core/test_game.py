@@ -115,3 +115,10 @@ def test_real_sot_and_re_against_an_independent_formula(real_session):
     # the participant learned: block 8 is straighter and more accurate than block 1
     assert np.median(sots[7]) < np.median(sots[0])
     assert np.median(res[7]) < np.median(res[0])
+
+
+def test_the_capture_window_is_the_papers_0_15_s_at_any_glove_rate():
+    from core.game import CAPTURE_SAMPLES, capture_samples
+
+    assert capture_samples(100.0) == CAPTURE_SAMPLES == 15
+    assert [capture_samples(r) for r in (40.0, 120.0, 1000.0, 5.0)] == [6, 18, 150, 2]

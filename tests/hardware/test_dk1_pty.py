@@ -233,9 +233,10 @@ def test_raw_recording_replays_to_the_same_frames(tmp_path):
 
 
 @pytest.mark.parametrize("table, message", [
-    ({"watchdog": 1.0}, "glove.dk1.watchdog: unknown setting"),
-    ({"watchdog_s": "fast"}, "glove.dk1.watchdog_s: must be a positive number"),
-    ({"backoff_s": [0.1]}, r"glove.dk1.backoff_s: give \[first, longest\]"),
+    ({"watchdog": 1.0}, "unknown key 'glove.dk1.watchdog'"),
+    ({"watchdog_s": "fast"}, "'glove.dk1.watchdog_s' must be a finite number"),
+    ({"watchdog_s": 0}, "'glove.dk1.watchdog_s' must be a positive number"),
+    ({"backoff_s": [0.1]}, "'glove.dk1.backoff_s' must be a list of 2 numbers"),
 ])
 def test_from_config_names_the_bad_key(table, message):
     with pytest.raises(ConfigError, match=message):
@@ -274,3 +275,24 @@ def test_every_candidate_port_is_tried_and_each_failure_reported(monkeypatch):
     finally:
         os.close(master)
         os.close(slave)
+
+
+def test_the_description_records_id_port_mode_and_constants():
+    with FakeDK1(rate_hz=100.0) as fake:
+        source = DK1Source(fake.path, mode="stream")
+        source.start()
+        try:
+            assert source.describe() == (f"SenseGlove DK1 {fake.device_id} on {fake.path}, stream "
+                                         f"mode, parser {source.parser.name}, constants "
+                                         f"{fake.constants!r}")
+        finally:
+            source.stop()
+    with FakeDK1(rate_hz=100.0) as fake:
+        fake.constants = ""  # a firmware that ignores {C}: still connects, and says so
+        source = DK1Source(fake.path, mode="stream")
+        source.start()
+        try:
+            assert source.describe().endswith("no answer to {C}")
+            assert source.read(2.0) is not None
+        finally:
+            source.stop()

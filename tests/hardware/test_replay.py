@@ -145,7 +145,7 @@ def test_a_missing_file_says_so(tmp_path):
 def test_from_config_requires_the_path(tmp_path):
     from core.errors import ConfigError
 
-    with pytest.raises(ConfigError, match="glove.replay.path: missing"):
+    with pytest.raises(ConfigError, match="missing key 'glove.replay.path'"):
         ReplaySource.from_config({}, "glove.replay")
     path = session_file(tmp_path / "s.h5", np.arange(3.0), np.zeros((3, N_JOINTS)))
     replay = ReplaySource.from_config({"path": str(path), "loop": True}, "glove.replay",

@@ -102,3 +102,16 @@ def test_an_unknown_address_is_not_found(stand_in):
 @pytest.mark.skipif(find_sgconnect() is None, reason="libsgconnect is not installed here")
 def test_the_installed_library_loads():
     assert isinstance(SGConnectLibrary().scanning_active(), bool)
+
+
+def test_the_vendor_backend_is_selectable_as_a_glove_source(monkeypatch):
+    from hardware.errors import SGConnectUnavailable
+    from sessions import gloves
+    from sessions.config import resolve
+
+    assert gloves.load("sgconnect") is SGConnectSource
+    assert [s.name for s in SGConnectSource.settings()][:2] == ["device_address", "library_path"]
+    monkeypatch.setattr(sgconnect, "find_sgconnect", lambda: None)
+    config = resolve({"glove.source": "sgconnect", "glove": {"sgconnect": {"device_address": "DK1-R"}}})
+    with pytest.raises(SGConnectUnavailable, match="libsgconnect is not installed"):
+        gloves.make_glove(config)

@@ -66,5 +66,5 @@ def test_realtime_paces_frames_at_100_hz():
     t = time.monotonic()
     frames = [p.read(1.0) for _ in range(30)]
     wall = time.monotonic() - t
-    assert 0.25 <= wall < 1.0
+    assert 0.25 <= wall < 3.0  # paced (never faster than real time); the bound above only catches a stall
     assert frames[-1].t == 0.29

@@ -74,5 +74,6 @@ def test_bad_settings_name_the_key(settings, key):
 
 
 def test_unknown_settings_are_listed_with_the_known_ones():
-    with pytest.raises(ConfigError, match="no setting horizon; known settings: window, re_weight"):
+    with pytest.raises(ConfigError, match=r"unknown key 'curriculum\.settings\.horizon' \(known: "
+                                          r"curriculum\.settings\.window, curriculum\.settings\.re_weight"):
         HeuristicCurriculum({"horizon": 4})

@@ -4,7 +4,7 @@ import pytest
 
 from core.curriculum import Belief, PlanContext, TrialSummary
 from core.errors import ConfigError, PluginError
-from core.game import TARGETS, reach_error, straightness
+from core.game import TARGETS
 from core.model import HMLParams, fme, fme_synergy
 from core.planning import sequences, softmin
 from core.rollout import synergy_trial
@@ -150,7 +150,7 @@ def test_the_open_loop_belief_learns_from_the_trials_played():
     history = [trial(i, s, t) for i, (s, t) in enumerate([(2, 0), (0, 3), (3, 1), (1, 2)] * 5)]
     p = plugin.model.params.as_array()
     x, w = plugin._open_loop_belief(context(history), p, 601)
-    w0 = plugin.model.w_hat0
+    w0 = plugin.model.w_hat0(W)
     assert w.shape == (3, 2, 4) and x.shape == (3, 2)
     assert all(np.linalg.norm(wm - W, 2) < np.linalg.norm(w0 - W, 2) - 0.01 for wm in w)
 
@@ -171,3 +171,26 @@ def test_the_estimators_model_is_used_unless_the_setting_names_one():
     assert np.array_equal(named._params(context(params=other)),
                           load_model("kamboj2024-s03").params.as_array())
     assert np.array_equal(SNMPCCurriculum()._params(context()), load_model("default").params.as_array())
+
+
+def test_a_coadapted_belief_rolls_each_sample_with_its_own_particles_parameters():
+    """Parameters drawn jointly with W_hat: a cloud whose particles all carry the parameters P1
+    plans exactly as the planner given P1 as its model (same random numbers), not as the
+    estimator's model P0."""
+    p0 = HMLParams(0.12, 3.17, 2.46, 1.6, 0.88, 0.14)
+    p1 = HMLParams(0.5, 1.5, 3.3, 3.0, 1.0, 0.05)
+    n = 6
+    joint = Belief(np.tile(W_HAT, (n, 1, 1)), np.full(n, 1.0 / n), params=np.tile(p1.as_array(), (n, 1)))
+    settings = {**FAST, "samples": 4}
+    a = SNMPCCurriculum(settings).choose(context(belief=joint, params=p0))
+    b = SNMPCCurriculum(settings).choose(context(belief=point_belief(n=n), params=p1))
+    np.testing.assert_allclose(a.q_values, b.q_values, rtol=1e-12)
+    c = SNMPCCurriculum(settings).choose(context(belief=point_belief(n=n), params=p0))
+    assert not np.allclose(c.q_values, b.q_values)
+    # a model named in the settings overrides the cloud's parameters
+    named = SNMPCCurriculum({**settings, "model": "default"}).choose(context(belief=joint, params=p0))
+    ref = SNMPCCurriculum({**settings, "model": "default"}).choose(context(belief=point_belief(n=n), params=p0))
+    np.testing.assert_allclose(named.q_values, ref.q_values, rtol=1e-12)
+    bad = Belief(joint.w_hat, joint.weights, params=np.full((n, 8), np.nan))
+    with pytest.raises(PluginError, match="parameter cloud"):
+        SNMPCCurriculum(settings).choose(context(belief=bad))

@@ -1,5 +1,5 @@
-"""The `default` participant learns in the paper's simulated regime (2 of the benchmark's 5
-seeds here; benchmarks/fme_curve.py measures all 5 and draws docs/fme_default.png)."""
+"""The `default` participant learns in the paper's simulated regime (2 of the benchmark's 10
+seeds here; benchmarks/fme_curve.py measures all 10 and draws docs/fme_default.png)."""
 import numpy as np
 import pytest
 
@@ -8,8 +8,9 @@ from sessions.simulate import run_without_file
 
 
 @pytest.mark.slow
-def test_default_crosses_fme_02_in_the_papers_window():
-    runs = [run_without_file(resolve({"session.seed": s})) for s in (1, 2)]  # no estimator
+def test_default_starts_misaligned_and_crosses_fme_02_in_the_papers_window():
+    runs = [run_without_file(resolve({"session.seed": s, "estimator.enabled": False})) for s in (1, 2)]
+    assert all(0.9 <= r["fme0"] <= 1.5 for r in runs)  # sqrt 2 at calibration, less after familiarization
     fme = np.mean([r["fme"] for r in runs], axis=0)
     assert len(fme) == 480
     cross = int(np.flatnonzero(fme < 0.2)[0]) + 1

@@ -12,6 +12,7 @@ from sessions.config import resolve
 from sessions.estimation import ParticleFilterEstimator, make_estimator
 from sessions.resources import load_preset
 from sessions.resume import resume_session
+from sessions.events import EstimateReady
 from sessions.runner import TrialData
 from sessions.session_file import read_session
 from sessions.simulate import build_simulated
@@ -40,7 +41,7 @@ def test_make_estimator_reads_the_estimator_table():
     ("estimator.resample_below", 1.5, "estimator.resample_below"),
     ("estimator.sigma_rad", "a lot", "estimator.sigma_rad"),
     ("estimator.enabled", "yes", "estimator.enabled"),
-    ("estimator.model", "nobody", "estimator.model': unknown model preset 'nobody'"),
+    ("estimator.model", "nobody", "'estimator.model' names no usable preset: unknown model preset 'nobody'"),
 ])
 def test_bad_estimator_settings_name_their_key(key, value, words):
     with pytest.raises(ConfigError, match=words.replace(".", r"\.")):
@@ -51,7 +52,7 @@ def replay(d, settings, seed, trials):
     """An independent filter over a session file's stream; its checkpoint after each trial."""
     fx = d.fixed
     preset = load_preset(d.attrs["model"])
-    pf = ParticleFilter(preset.params, preset.w_hat0, fx["calibration/Phi"], fx["calibration/W"],
+    pf = ParticleFilter(preset.params, preset.w_hat0(fx["calibration/W"]), fx["calibration/Phi"], fx["calibration/W"],
                         fx["calibration/C"], settings, seed)
     s, t = d.tables["stream"], d.tables["trials"]
     states = []
@@ -104,9 +105,20 @@ def test_restore_catches_up_on_trials_after_a_lagging_checkpoint(session_file):
     try:
         est = ParticleFilterEstimator(load_preset("default"), FilterSettings(n_particles=150))
         est.begin(mapping_of(d), 3)
-        est.restore(d)
+        rows = est.restore(d)
         assert est.filter.trials_done == 6
         np.testing.assert_array_equal(est.filter.checkpoint()["w_hat"], states[5]["w_hat"])
+        # the rows of the re-filtered trials are those the uninterrupted filter wrote
+        assert [k for k, _ in rows] == [3, 4, 5]
+        np.testing.assert_array_equal([r["fme_mean"] for _, r in rows],
+                                      d.tables["estimates"]["fme_mean"][3:6])
+        # a file killed before its first checkpoint: every completed trial is filtered again
+        d.fixed.update({f"estimator/{k}": np.full_like(v, np.nan) for k, v in states[2].items()})
+        est.begin(mapping_of(d), 3)
+        rows = est.restore(d)
+        assert [k for k, _ in rows] == list(range(6))
+        np.testing.assert_array_equal([r["fme_mean"] for _, r in rows],
+                                      d.tables["estimates"]["fme_mean"][:6])
     finally:
         d.fixed.update({f"estimator/{k}": v for k, v in states[5].items()})
 
@@ -117,7 +129,7 @@ def test_an_interrupted_session_resumes_with_the_filter_state(tmp_path):
     cfg = config(**{"session.seed": 8, "protocol.trials_per_block": 20})
     old = tmp_path / "old.h5"
     session = build_simulated(cfg, old, estimator=make_estimator(cfg),
-                              listeners=(lambda kind, p: kind == "estimate" and p[0] == 2 and session.runner.abort(),))
+                              subscribers=((EstimateReady, lambda e: e.trial == 2 and session.runner.abort()),))
     assert session.runner.run() == "aborted"
     before = read_session(old)
     done = int(before.fixed["estimator/trials_done"])
@@ -127,7 +139,7 @@ def test_an_interrupted_session_resumes_with_the_filter_state(tmp_path):
     d = read_session(tmp_path / "new.h5")
     assert d.fixed["estimator/trials_done"] == 40
     trials = d.tables["estimates"]["trial"]
-    assert trials[-1] == 39 and len(set(trials)) == len(trials)
+    np.testing.assert_array_equal(trials, np.arange(40))  # an estimate for every trial, once
 
 
 def test_nan_samples_become_a_message_for_the_event_log(session_file):

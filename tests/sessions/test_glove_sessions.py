@@ -9,6 +9,7 @@ from core.calibration import calibrate
 from core.errors import ConfigError
 from hardware.dk1.fake import INTACT, FakeDK1
 from sessions.config import resolve
+from sessions.events import TrialFinished
 from sessions.resources import load_postures
 from sessions.session_file import read_session
 from sessions.simulate import build_session, make_glove
@@ -29,12 +30,18 @@ def test_dk1_unplugged_mid_session_loses_no_recorded_sample(tmp_path):
                           "protocol.familiarization_s": 0.3, "protocol.max_trial_s": 0.4})
         session = build_session(config, tmp_path / "dk1.h5", mapping=asl_mapping())
 
-        def unplug_in_trial_three(kind, payload):
-            if kind == "trial" and payload[0].index == 1:
+        def unplug_in_trial_three(event):
+            if event.summary.index == 1:
                 threading.Timer(0.15, fake.disconnect, kwargs={"down_s": 0.6}).start()
 
-        session.runner.listeners.append(unplug_in_trial_three)
+        session.runner.subscribe(TrialFinished, unplug_in_trial_three)
         assert session.runner.run() == "completed"
+        provenance = f"SenseGlove DK1 {fake.device_id} on {fake.path}, stream mode, parser "
+        d = read_session(tmp_path / "dk1.h5")
+        assert d.attrs["glove"].startswith(provenance) and "None" not in d.attrs["glove"]
+        assert d.attrs["glove"].endswith(f"constants {fake.constants!r}")
+        messages = list(d.tables["events"]["message"])
+        assert messages[0].startswith("glove: " + provenance)  # in the file from the start
         sent = [f.q for f in fake.log if f.kind == INTACT]
     d = read_session(tmp_path / "dk1.h5")
     kinds = list(d.tables["events"]["kind"])
@@ -85,3 +92,19 @@ def test_glove_settings_errors_name_the_key():
         make_glove(resolve({"glove.source": "dk1", "glove": {"dk1": {"baud": 9600}}}))
     with pytest.raises(ConfigError, match="glove.replay.path"):
         make_glove(resolve({"glove.source": "replay"}))
+
+
+@pytest.mark.parametrize("source, table, key, words", [
+    ("dk1", {"backoff_s": 3}, "backoff_s", "a list of 2 numbers"),
+    ("dk1", {"backoff_s": [0.25, "long"]}, "backoff_s", "a list of 2 numbers"),
+    ("dk1", {"port": 5}, "port", "a string"),
+    ("dk1", {"watchdog_s": "2"}, "watchdog_s", "a finite number"),
+    ("dk1", {"buffer_frames": 6.5}, "buffer_frames", "an integer"),
+    ("dk1", {"parser": "text"}, "parser", "a FrameParser object, which a config file cannot give"),
+    ("replay", {"path": 5}, "path", "a string"),
+    ("replay", {"path": "x.h5", "speed": "fast"}, "speed", "a finite number"),
+    ("replay", {"path": "x.h5", "loop": 1}, "loop", "true or false"),
+])
+def test_ill_typed_glove_keys_are_config_errors_naming_the_key(source, table, key, words):
+    with pytest.raises(ConfigError, match=f"'glove.{source}.{key}' must be {words}"):
+        make_glove(resolve({"glove.source": source, "glove": {source: table}}))

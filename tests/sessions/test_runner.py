@@ -4,9 +4,11 @@ import threading
 import numpy as np
 import pytest
 
+from core.estimator import Estimator
 from core.game import TARGETS, reach_error, straightness
 from hardware.source import GloveDisconnected
 from sessions.config import resolve
+from sessions.events import LogEntry, SessionEvent, TrialFinished
 from sessions.session_file import read_session
 from sessions.simulate import build_simulated
 
@@ -44,7 +46,8 @@ def test_a_short_session_writes_a_complete_consistent_file(tmp_path):
     np.testing.assert_array_equal(trials["start"][1:], trials["target"][:-1])
     chosen = d.tables["decisions"]["chosen"]
     np.testing.assert_array_equal(TARGETS[chosen], trials["target"])
-    assert d.rows("truth") == 6 and d.tables["truth"]["fme"][-1] < 1.0
+    # the default participant starts misaligned by 90 degrees (FME sqrt 2) and learns from trial 1
+    assert d.rows("truth") == 6 and d.tables["truth"]["fme"][-1] < np.sqrt(2) - 0.1
     assert "break" in set(d.tables["events"]["kind"])
     assert np.all(np.diff(stream["t"]) > 0)
 
@@ -61,14 +64,14 @@ def test_sessions_repeat_for_a_seed(tmp_path):
 def test_abort_from_another_thread_keeps_what_was_recorded(tmp_path):
     seen = []
     session = build_simulated(small_config(**{"protocol.trials_per_block": 50}), tmp_path / "s.h5",
-                              listeners=(lambda kind, p: seen.append(kind),))
+                              subscribers=((SessionEvent, seen.append),))
     runner = session.runner
 
-    def abort_after_three_trials(kind, payload):
-        if kind == "trial" and payload[0].index == 2:
+    def abort_after_three_trials(event):
+        if event.summary.index == 2:
             threading.Timer(0.0, runner.abort).start()
 
-    runner.listeners.append(abort_after_three_trials)
+    runner.subscribe(TrialFinished, abort_after_three_trials)
     assert runner.run() == "aborted"
     d = read_session(tmp_path / "s.h5")
     assert d.attrs["status"] == "aborted"
@@ -81,8 +84,8 @@ def test_pause_holds_between_trials_until_resumed(tmp_path):
     runner = session.runner
     state = {}
 
-    def pause_once(kind, payload):
-        if kind == "trial" and payload[0].index == 1 and "paused" not in state:
+    def pause_once(event):
+        if event.summary.index == 1 and "paused" not in state:
             runner.pause()
             state["paused"] = True
 
@@ -94,7 +97,7 @@ def test_pause_holds_between_trials_until_resumed(tmp_path):
 
             threading.Timer(0.3, check_and_resume).start()
 
-    runner.listeners.append(pause_once)
+    runner.subscribe(TrialFinished, pause_once)
     assert runner.run() == "completed"
     assert state["snapshot"].paused and state["snapshot"].status == "paused"
     assert state["trials_at_pause"] == 2  # no trial ran while paused
@@ -134,7 +137,7 @@ class FlakyGlove:
 def test_a_disconnect_interrupts_the_trial_which_is_then_repeated(tmp_path):
     session = build_simulated(small_config(), tmp_path / "s.h5")
     runner = session.runner
-    flaky = FlakyGlove(session.participant, [runner])
+    flaky = FlakyGlove(session.source, [runner])
     runner.source = flaky
     assert runner.run() == "completed"
     d = read_session(tmp_path / "s.h5")
@@ -151,9 +154,9 @@ def test_a_disconnect_interrupts_the_trial_which_is_then_repeated(tmp_path):
 
 def test_calibration_redoes_the_named_posture_once(tmp_path):
     session = build_simulated(small_config(), tmp_path / "s.h5")
-    inner_read = session.participant.read
+    inner_read = session.source.read
     state = {"posture": None, "spoiled": False}
-    original_set_task = session.participant.set_task
+    original_set_task = session.source.set_task
 
     def set_task(task):
         state["posture"] = task.posture
@@ -171,8 +174,8 @@ def test_calibration_redoes_the_named_posture_once(tmp_path):
             state["spoiled"] = True
         set_task(task)
 
-    session.participant.set_task = spoil_only_first
-    session.participant.read = read
+    session.source.set_task = spoil_only_first
+    session.source.read = read
     assert session.runner.run() == "completed"
     d = read_session(tmp_path / "s.h5")
     messages = [m for k, m in zip(d.tables["events"]["kind"], d.tables["events"]["message"]) if k == "warning"]
@@ -180,20 +183,79 @@ def test_calibration_redoes_the_named_posture_once(tmp_path):
     assert np.isfinite(d.tables["calibration"]["q"]).all()
 
 
+def skipped_block_session(path):
+    """A completed session of 2 blocks x 5 trials whose first block the experimenter ended
+    after its second trial; its file read back."""
+    session = build_simulated(small_config(**{"protocol.trials_per_block": 5}), path)
+    runner = session.runner
+
+    def skip_after_two(event):
+        if event.summary.index == 1:
+            runner.skip_block()
+
+    runner.subscribe(TrialFinished, skip_after_two)
+    assert runner.run() == "completed"
+    return read_session(path)
+
+
 def test_skip_block_moves_on_to_the_next_block_and_resume_follows_the_numbering(tmp_path):
     from sessions.resume import completed_history
 
-    session = build_simulated(small_config(**{"protocol.trials_per_block": 5}), tmp_path / "s.h5")
-    runner = session.runner
-
-    def skip_after_two(kind, payload):
-        if kind == "trial" and payload[0].index == 1:
-            runner.skip_block()
-
-    runner.listeners.append(skip_after_two)
-    assert runner.run() == "completed"
-    d = read_session(tmp_path / "s.h5")
+    d = skipped_block_session(tmp_path / "s.h5")
     assert list(d.tables["trials"]["trial"]) == [0, 1, 5, 6, 7, 8, 9]
     assert list(d.tables["trials"]["block"]) == [0, 0, 1, 1, 1, 1, 1]
     assert [h.index for h in completed_history(d)] == [0, 1, 5, 6, 7, 8, 9]
     assert "skip" in set(d.tables["events"]["kind"])
+
+
+def test_a_start_that_fails_leaves_a_file_marked_failed(tmp_path):
+    from hardware.errors import GloveError
+    from sessions.inspection import summarise
+
+    session = build_simulated(small_config(), tmp_path / "s.h5")
+
+    def no_glove():
+        raise GloveError("no DK1 found on any serial port")
+    session.source.start = no_glove
+    with pytest.raises(GloveError):
+        session.runner.run()
+    d = read_session(tmp_path / "s.h5")
+    assert d.attrs["status"] == "failed" and d.rows("trials") == 0
+    assert "no DK1 found" in d.tables["events"]["message"][-1]
+    text = "\n".join(summarise(tmp_path / "s.h5"))
+    assert "status failed" in text and "can be resumed" not in text
+    assert len(d.attrs["session_id"]) == 32
+
+
+def test_an_abort_during_the_estimator_catch_up_ends_the_session_aborted(tmp_path):
+    import time
+
+    class SlowEstimator(Estimator):
+        """Takes 0.3 s per trial, so the game finishes well before the estimates."""
+
+        def begin(self, mapping, seed):
+            pass
+
+        def update(self, trial):
+            time.sleep(0.3)
+            return {"fme_mean": 0.5}
+
+        def belief(self):
+            return None
+
+    holder = {}
+
+    def abort_at_catch_up(event):
+        if event.kind == "catch-up":
+            holder["session"].runner.abort()
+
+    session = build_simulated(small_config(), tmp_path / "s.h5", estimator=SlowEstimator(),
+                              subscribers=((LogEntry, abort_at_catch_up),))
+    holder["session"] = session
+    assert session.runner.run() == "aborted"
+    d = read_session(tmp_path / "s.h5")
+    assert d.attrs["status"] == "aborted" and d.rows("trials") == 6
+    assert d.rows("estimates") < 6  # it did not wait for the remaining estimates
+    kinds, messages = list(d.tables["events"]["kind"]), list(d.tables["events"]["message"])
+    assert kinds.count("aborted") == 1
+    assert "while the estimator caught up" in messages[kinds.index("aborted")]

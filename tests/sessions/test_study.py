@@ -7,14 +7,14 @@ import pytest
 from console.cli import main
 from core.errors import ConfigError
 from sessions.study import (RunSpec, build_specs, mean_ci, real_mapping, run_one, run_study,
-                            summarize, trials_to_threshold, write_outputs)
+                            summarize, trials_to_fme_threshold, write_outputs)
 from tests.conftest import DATA
 
 
 def test_trials_to_threshold_is_the_first_trial_below_it():
     fme = np.array([0.9, 0.5, 0.21, 0.19, 0.25, 0.1])
-    assert trials_to_threshold(fme, 0.2) == 4.0  # 1-based, the first one below (not the last)
-    assert trials_to_threshold(fme, 0.05) != trials_to_threshold(fme, 0.05)  # NaN: never
+    assert trials_to_fme_threshold(fme, 0.2) == 4.0  # 1-based, the first one below (not the last)
+    assert trials_to_fme_threshold(fme, 0.05) != trials_to_fme_threshold(fme, 0.05)  # NaN: never
 
 
 def test_mean_ci_is_the_t_interval():
@@ -54,7 +54,7 @@ def test_a_small_study_writes_its_files_and_figures(tmp_path):
     for r, res in zip(runs, results):
         fme = np.array([float(r[f"fme_{k}"]) for k in range(1, 9)])
         np.testing.assert_allclose(fme, res.fme, rtol=1e-5)
-        expected = trials_to_threshold(fme, 0.5)
+        expected = trials_to_fme_threshold(fme, 0.5)
         got = float(r["trials_to_fme_0.5"]) if r["trials_to_fme_0.5"] not in ("", "nan") else np.nan
         assert got == expected or (np.isnan(got) and np.isnan(expected))
     assert [row["group"] for row in rows] == ["random", "heuristic"]

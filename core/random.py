@@ -1,12 +1,25 @@
-"""A small, fast, explicitly seeded random generator for the filter kernels.
+"""A small, fast, explicitly seeded random generator for the numba kernels (the particle
+filter, the planner's and the fit's rollouts).
 
-numba's ``np.random.standard_normal`` costs about 30 ns a draw (polar method), which would be
-most of a particle's time step (8 draws). This module gives the kernels their own generator:
-xoshiro256+ (Blackman & Vigna 2018) for uniforms, seeded through splitmix64, and the ziggurat
-method of Marsaglia & Tsang (2000) with 256 layers for standard normals (about 3 ns a draw).
-Layer index and value come from disjoint bits of one 64-bit word (bits 0-7 and 11-63), which
-avoids the correlation of the original 32-bit version. The state is a ``uint64[4]`` array the
+numba's ``np.random.standard_normal`` costs about 30 ns a draw (polar method), which was most
+of a model step (8 draws): a rollout step took 285 ns with it and 100 ns with this generator.
+xoshiro256++ (Blackman & Vigna 2018) gives the 64-bit words, seeded through splitmix64; the
+ziggurat method of Marsaglia & Tsang (2000) with 256 layers turns them into standard normals
+(about 3 ns a draw). Layer index and value come from disjoint bits of one word (bits 0-7 and
+11-63). The "++" scrambler, not "+", because the ziggurat takes its layer from the lowest bits,
+which in xoshiro256+ are weak linear functions of the state (its authors say so; a test checks
+the low byte's frequencies and serial correlation). The state is a ``uint64[4]`` array the
 caller owns, so draws repeat exactly for a seed whichever thread runs them.
+
+The per-draw functions are inlined into their callers at numba's IR level (``inline="always"``,
+as are :func:`core.model.synergy_step` and :func:`core.rollout.synergy_noise`): a call between
+numba functions that passes arrays costs more than a draw (about 5 ns of argument marshalling
+and reference counting), which had doubled a rollout step (102 ns -> 48 ns with inlining, the
+same bits). numba's cache checks only the caller's own source file, so an edited inlined
+function would leave its callers' cached code stale: ``curriculum-console`` and
+``python -m benchmarks`` delete the kernel caches whenever a kernel source changed
+(:func:`sessions.kernel_cache.clear_stale_kernels`); elsewhere, delete the ``*.nbi``/``*.nbc``
+files by hand.
 """
 from __future__ import annotations
 
@@ -55,14 +68,15 @@ def seed_state(seed, state):
         state[i] = z ^ (z >> np.uint64(31))
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def next_u64(state):
-    """The next 64-bit word of xoshiro256+ (state updated in place)."""
+    """The next 64-bit word of xoshiro256++ (state updated in place)."""
     s0 = state[0]
     s1 = state[1]
     s2 = state[2]
     s3 = state[3]
-    result = s0 + s3
+    a = s0 + s3
+    result = ((a << np.uint64(23)) | (a >> np.uint64(41))) + s0
     t = s1 << np.uint64(17)
     s2 ^= s0
     s3 ^= s1
@@ -77,13 +91,13 @@ def next_u64(state):
     return result
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def uniform(state):
     """A uniform double in [0, 1) from the top 53 bits."""
     return np.float64(next_u64(state) >> np.uint64(11)) * (1.0 / 9007199254740992.0)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def normal(state):
     """A standard normal draw (ziggurat)."""
     while True:

@@ -1,0 +1,53 @@
+"""Speed of the co-adapted filter against the fixed-model filter, in the same run, on one core.
+
+Ten trials of a simulated `default` session are recorded once; each filter (N particles)
+filters them after a warm-up (numba compiled and cached). Printed: samples per second and the
+multiple of real time (100 samples/s). Acceptance for the co-adapted filter at N = 2000:
+>= 2000 samples/s (20 x real time). Run on a quiet machine; under load the figures drop.
+
+    python benchmarks/bench_coadapt.py [--particles 2000] [--trials 10] [--repeats 3]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+from core.filter import FilterSettings, ParticleFilter
+from core.filter.coadapt import CoadaptiveFilter
+from sessions.config import POPULATION
+from sessions.estimation import population_prior
+from sessions.resources import load_preset
+
+from coadapt_accuracy import record  # noqa: E402  (benchmarks/ is on sys.path)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--particles", type=int, default=2000)
+    ap.add_argument("--trials", type=int, default=10)
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args()
+    mapping, trials, _ = record("default", 1, args.trials)
+    preset = load_preset("default")
+    samples = sum(len(tr[0]) for tr in trials)
+    common = (preset.params, preset.w_hat0(mapping.W), mapping.phi, mapping.W, mapping.C)
+    settings = FilterSettings(n_particles=args.particles)
+    make = {"fixed": lambda: ParticleFilter(*common, settings, seed=1),
+            "co-adapted": lambda: CoadaptiveFilter(*common, population_prior(POPULATION), settings, seed=1)}
+    print(f"{samples} samples in {len(trials)} trials, N = {args.particles}, load average "
+          f"{os.getloadavg()[0]:.1f}")
+    for name, new in make.items():
+        new().update(0, *trials[0])  # warm-up
+        best = 0.0
+        for _ in range(args.repeats):
+            f = new()
+            t0 = time.perf_counter()
+            for k, tr in enumerate(trials):
+                f.update(k, *tr)
+            best = max(best, samples / (time.perf_counter() - t0))
+        print(f"{name}: {best:.0f} samples/s ({best / 100:.0f} x real time), best of {args.repeats}")
+
+
+if __name__ == "__main__":
+    main()

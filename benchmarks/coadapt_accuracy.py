@@ -1,0 +1,137 @@
+"""Co-adapted against fixed mean-model filter on participants who are not the filter's model.
+
+For each participant preset (`default` and every `kamboj2024-sNN`) and seed, one simulated
+session (random curriculum, 480 trials) is recorded once; both filters then filter the same
+trials, starting from the population: the fixed filter assumes the mean model (arithmetic mean
+of the six published fits, as benchmarks/filter_accuracy.py), the co-adapted one learns all six
+parameters from the prior of their spread (sessions.estimation.population_prior). Printed per
+preset: RMSE of the FME mean against the true FME (acceptance <= 0.05) and the fraction of
+trials whose true FME lies in the 90 % band (acceptance >= 0.80), side by side; the co-adapted
+filter's gamma posterior mean at trial 240 against the participant's gamma (acceptance: within
+a factor 1.5); and the filters' speed (samples per second at N particles on one core).
+
+    python benchmarks/coadapt_accuracy.py [--presets default,kamboj2024-s01,...] [--seeds 5]
+        [--trials 480] [--particles 1000] [--learn gamma,eta,k_P] [--discount 0.9]
+        [--csv coadapt_accuracy.csv]
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import time
+
+import numpy as np
+
+from core.filter import FilterSettings, ParticleFilter
+from core.filter.coadapt import PARAM_NAMES, CoadaptSettings, CoadaptiveFilter
+from sessions.config import resolve
+from core.estimator import Estimator
+from sessions.config import POPULATION
+from sessions.events import TrialFinished
+from sessions.estimation import population_prior
+from sessions.resources import preset_names
+from sessions.simulate import build_simulated
+
+from filter_accuracy import mean_model, score  # noqa: E402  (benchmarks/ is on sys.path)
+
+
+class Recorder(Estimator):
+    """An estimator that keeps every trial's samples (and estimates nothing)."""
+
+    def __init__(self):
+        self.trials = []
+
+    def begin(self, mapping, seed):
+        self.mapping = mapping
+
+    def update(self, trial):
+        self.trials.append((trial.t, trial.q, trial.x, trial.target))
+        return {}
+
+def record(model: str, seed: int, trials: int):
+    """(mapping, [(t, q, x, target)], true FME per trial) of one simulated session."""
+    config = resolve({"session.seed": seed, "session.model": model, "estimator.enabled": False,
+                      "protocol.blocks": max(1, trials // 60), "protocol.trials_per_block": min(60, trials)})
+    rec = Recorder()
+    truth = []
+    session = build_simulated(config, None, estimator=rec,
+                              subscribers=((TrialFinished, lambda e: truth.append(e.true_fme)),))
+    session.runner.run()
+    return rec.mapping, rec.trials, np.array(truth)
+
+
+def run_filter(f, trials):
+    """Estimates per trial, and the filter's speed (samples per second)."""
+    t0 = time.perf_counter()
+    ests = [f.update(k, *tr) for k, tr in enumerate(trials)]
+    wall = time.perf_counter() - t0
+    return ests, sum(len(tr[0]) for tr in trials) / wall
+
+
+def main():
+    names = ["default"] + [n for n in preset_names() if n.startswith("kamboj2024-s")]
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--presets", default=",".join(names))
+    ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--trials", type=int, default=480)
+    ap.add_argument("--particles", type=int, default=1000)
+    ap.add_argument("--learn", default=",".join(CoadaptSettings().learn),
+                    help=f"parameters learned, of {','.join(PARAM_NAMES)}")
+    ap.add_argument("--discount", type=float, default=CoadaptSettings().discount)
+    ap.add_argument("--spread-floor", type=float, default=CoadaptSettings().spread_floor)
+    ap.add_argument("--csv", default="coadapt_accuracy.csv", help="per-session rows (current folder)")
+    args = ap.parse_args()
+
+    pooled = mean_model(list(POPULATION))
+    prior = population_prior(POPULATION)
+    settings = FilterSettings(n_particles=args.particles)
+    co_settings = CoadaptSettings(learn=tuple(args.learn.split(",")), discount=args.discount,
+                                  spread_floor=args.spread_floor)
+    g = PARAM_NAMES.index("gamma")
+    rows = []
+    from sessions.resources import load_preset
+
+    for name in args.presets.split(","):
+        true_gamma = load_preset(name).params.gamma
+        for seed in range(1, args.seeds + 1):
+            mapping, trials, truth = record(name, seed, args.trials)
+            common = (pooled.w_hat0(mapping.W), mapping.phi, mapping.W, mapping.C)
+            fixed, v_fixed = run_filter(ParticleFilter(pooled.params, *common, settings, seed), trials)
+            co, v_co = run_filter(CoadaptiveFilter(pooled.params, *common, prior, settings, co_settings,
+                                                   seed), trials)
+            row = {"preset": name, "seed": seed, "trials": len(truth)}
+            for tag, ests in (("fixed", fixed), ("coadapt", co)):
+                cols = [np.array([getattr(e, c) for e in ests]) for c in ("fme_mean", "fme_lo", "fme_hi")]
+                row[f"rmse_{tag}"], row[f"coverage_{tag}"] = score(truth, *cols)
+            k240 = min(239, len(co) - 1)
+            row["gamma_true"] = true_gamma
+            row["gamma_240"] = float(co[k240].params_mean[g])
+            row["gamma_240_lo"] = float(co[k240].params_lo[g])
+            row["gamma_240_hi"] = float(co[k240].params_hi[g])
+            row["gamma_last"] = float(co[-1].params_mean[g])
+            row["samples_per_s_fixed"], row["samples_per_s_coadapt"] = v_fixed, v_co
+            rows.append(row)
+            print(f"{name} seed {seed}: fixed RMSE {row['rmse_fixed']:.4f} coverage {row['coverage_fixed']:.3f} | "
+                  f"co-adapted RMSE {row['rmse_coadapt']:.4f} coverage {row['coverage_coadapt']:.3f} | gamma "
+                  f"true {true_gamma:.4f}, at trial {k240 + 1} {row['gamma_240']:.4f} "
+                  f"[{row['gamma_240_lo']:.4f}, {row['gamma_240_hi']:.4f}], last {row['gamma_last']:.4f} | "
+                  f"speed {v_fixed:.0f} / {v_co:.0f} samples/s", flush=True)
+    with open(args.csv, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    print(f"\n| participant | fixed RMSE | fixed coverage | co-adapted RMSE | co-adapted coverage | "
+          f"true gamma | gamma at trial 240 (mean of seeds) | within x1.5 (seeds) |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    for name in args.presets.split(","):
+        r = [x for x in rows if x["preset"] == name]
+        ratio = np.array([x["gamma_240"] / x["gamma_true"] for x in r])
+        ok = np.sum((ratio <= 1.5) & (ratio >= 1 / 1.5))
+        print(f"| {name} | {np.mean([x['rmse_fixed'] for x in r]):.3f} | {np.mean([x['coverage_fixed'] for x in r]):.2f} | "
+              f"{np.mean([x['rmse_coadapt'] for x in r]):.3f} | {np.mean([x['coverage_coadapt'] for x in r]):.2f} | "
+              f"{r[0]['gamma_true']:.4f} | {np.mean([x['gamma_240'] for x in r]):.4f} | {ok}/{len(r)} |")
+    print(f"wrote {args.csv}")
+
+
+if __name__ == "__main__":
+    main()

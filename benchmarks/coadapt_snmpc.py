@@ -1,0 +1,68 @@
+"""SNMPC on participants who are not the planner's model: trials to an FME threshold with the
+co-adapted filter's belief (parameters and W_hat drawn jointly) against the fixed mean model.
+
+The participant is a published fit (`kamboj2024-sNN`) or `default`; the planner starts from the
+population either way: the fixed filter (and so SNMPC) assumes the mean of the six fits, the
+co-adapted filter learns gamma from the population prior and SNMPC rolls every Monte Carlo
+sample out with its particle's own parameters. Same seeds for both. Printed per participant
+and seed: the trial at which the true FME first falls below --threshold (or "not reached") and
+the final true FME.
+
+    python benchmarks/coadapt_snmpc.py [--presets default,kamboj2024-s04] [--seeds 2]
+        [--trials 480] [--threshold 0.3] [--particles 500] [--horizon 3]
+"""
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from core.filter import FilterSettings
+from core.filter.coadapt import CoadaptSettings
+from sessions.config import resolve
+from sessions.config import POPULATION
+from sessions.estimation import ParticleFilterEstimator, population_prior
+from sessions.simulate import run_without_file
+
+from filter_accuracy import mean_model  # noqa: E402  (benchmarks/ is on sys.path)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--presets", default="default,kamboj2024-s04")
+    ap.add_argument("--seeds", type=int, default=2)
+    ap.add_argument("--trials", type=int, default=480)
+    ap.add_argument("--threshold", type=float, default=0.3)
+    ap.add_argument("--particles", type=int, default=500)
+    ap.add_argument("--horizon", type=int, default=3)
+    args = ap.parse_args()
+    pooled = mean_model(list(POPULATION))
+    prior = population_prior(POPULATION)
+    settings = FilterSettings(n_particles=args.particles)
+    results = {}
+    for name in args.presets.split(","):
+        for seed in range(1, args.seeds + 1):
+            config = resolve({"session.seed": seed, "session.model": name, "session.curriculum": "snmpc",
+                              "curriculum.settings": {"horizon": args.horizon},
+                              "protocol.blocks": max(1, args.trials // 60),
+                              "protocol.trials_per_block": min(60, args.trials)})
+            for tag, est in (("fixed", ParticleFilterEstimator(pooled, settings)),
+                             ("coadapt", ParticleFilterEstimator(pooled, settings, CoadaptSettings(), prior))):
+                fme = run_without_file(config, est)["fme"]
+                below = np.flatnonzero(fme < args.threshold)
+                reached = int(below[0]) + 1 if len(below) else None
+                results.setdefault((name, tag), []).append(reached)
+                print(f"{name} seed {seed} {tag}: trials to FME {args.threshold:g} "
+                      f"{reached if reached else 'not reached'}, final FME {fme[-1]:.3f}", flush=True)
+    print(f"\n| participant | fixed mean model: trials to FME {args.threshold:g} | co-adapted |")
+    print("| --- | --- | --- |")
+    for name in args.presets.split(","):
+        cells = []
+        for tag in ("fixed", "coadapt"):
+            r = results[(name, tag)]
+            cells.append(", ".join(str(v) if v else "not reached" for v in r))
+        print(f"| {name} | {cells[0]} | {cells[1]} |")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,210 @@
+"""The co-adapted particle filter: the participant's own learning parameters in the state.
+
+The fixed filter (:class:`core.filter.ParticleFilter`) assumes one model for every participant;
+when the participant is not that model its band is confidently wrong. :class:`CoadaptiveFilter`
+learns the HML parameters [gamma, eta, mu, k_P, sigma_u, sigma_q] together with W_hat: every
+particle carries its own values (as logarithms, so they stay positive), drawn at the start
+from a population prior (:class:`ParamPrior`, by default the spread of the six published
+fits), kept from degenerating by the Liu-West kernel move at each resampling, and weighted with
+a heavy-tailed (Student-t) likelihood so that glove spikes do not collapse the cloud. The
+kernel is :func:`core.filter.coadapt_kernels.coadapt_trial`; docs/estimation.md has the method
+and its references.
+
+Pure numerics, like :mod:`core.filter.particle`; the runner's adapter is :mod:`sessions.estimation`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from core.errors import EstimatorError
+from core.filter.coadapt_kernels import N_THETA, coadapt_trial
+from core.filter.kernels import ess_of, normalized_weights
+from core.filter.particle import (FilterEstimate, FilterSettings, ParticleFilter, trial_seed,
+                                  weighted_quantile)
+from core.model import HMLParams
+
+#: The learnable HML parameters, in the order of HMLParams.as_array (and of /estimates/params_*).
+PARAM_NAMES = ("gamma", "eta", "mu", "k_P", "sigma_u", "sigma_q")
+#: The parameters learned by default: gamma alone. k_P trades off against the scale of W_hat
+#: (the command law's drive is eta k_P D W_hat^T (x_des - x)), so learning it lets the cloud
+#: explain a slow participant by a small gain instead of a poor W_hat, which ruins the FME;
+#: mu trades off against eta, and sigma_q acts only through the unobserved velocity filter d,
+#: i.e. through learning, where it trades off against gamma. Measured in docs/estimation.md.
+LEARNED = ("gamma",)
+_TINY = 1e-300  #: a parameter of value 0 is held as log(1e-300)
+
+
+@dataclass(frozen=True)
+class ParamPrior:
+    """Independent log-normal prior of the six parameters: ``log_mean`` and ``log_sd`` (6 each,
+    natural log of the parameter's own unit, in PARAM_NAMES order)."""
+
+    log_mean: tuple
+    log_sd: tuple
+
+    def __post_init__(self):
+        m = np.asarray(self.log_mean, dtype=float)
+        s = np.asarray(self.log_sd, dtype=float)
+        if m.shape != (N_THETA,) or s.shape != (N_THETA,) or not np.all(np.isfinite(m)) \
+                or not np.all(np.isfinite(s)) or np.any(s < 0):
+            raise EstimatorError("the parameter prior needs 6 finite log means and 6 finite log SDs >= 0 "
+                                 f"(order {', '.join(PARAM_NAMES)})")
+
+    @classmethod
+    def population(cls, fits, widen: float = 1.0) -> "ParamPrior":
+        """The spread of a population of fits (HMLParams): the mean and SD of each parameter's
+        logarithm over ``fits`` (SD times ``widen``)."""
+        logs = np.log(np.maximum([f.as_array()[:N_THETA] for f in fits], _TINY))
+        if len(logs) < 2:
+            raise EstimatorError("a population prior needs at least two fits")
+        return cls(tuple(logs.mean(axis=0)), tuple(widen * logs.std(axis=0, ddof=1)))
+
+    def sample(self, n: int, rng) -> np.ndarray:
+        """``n`` draws of the log parameters (n x 6)."""
+        return np.asarray(self.log_mean) + np.asarray(self.log_sd) * rng.standard_normal((n, N_THETA))
+
+
+@dataclass(frozen=True)
+class CoadaptSettings:
+    """Tuning of the co-adaptation. learn: the parameters learned (default LEARNED; the others
+    stay at the filter model's value); discount: Liu-West discount delta in (0, 1], the shrinkage
+    a = (3 delta - 1) / (2 delta) (1: no move); spread_floor: smallest SD of a learned log
+    parameter the move scales from (log units, >= 0), so a cloud whose weight fell on one
+    particle can spread again; outlier_dof: degrees of freedom nu of the Student-t likelihood
+    (> 0; inf: Gaussian)."""
+
+    learn: tuple = LEARNED
+    discount: float = 0.9
+    spread_floor: float = 0.02
+    outlier_dof: float = 4.0
+
+    def __post_init__(self):
+        unknown = [p for p in self.learn if p not in PARAM_NAMES]
+        if unknown or not self.learn or len(set(self.learn)) != len(self.learn):
+            raise EstimatorError(f"learn must name distinct parameters of {', '.join(PARAM_NAMES)}, "
+                                 f"got {list(self.learn)!r}")
+        if not (np.isfinite(self.discount) and 1.0 / 3.0 < self.discount <= 1.0):
+            raise EstimatorError(f"discount must be a number in (1/3, 1], got {self.discount!r}")
+        if not (np.isfinite(self.spread_floor) and self.spread_floor >= 0):
+            raise EstimatorError(f"spread_floor must be a finite number >= 0, got {self.spread_floor!r}")
+        if not (self.outlier_dof > 0):  # also NaN
+            raise EstimatorError(f"outlier_dof must be a number > 0 (or inf), got {self.outlier_dof!r}")
+
+    @property
+    def shrink(self) -> float:
+        """Liu-West shrinkage a = (3 delta - 1) / (2 delta)."""
+        return (3.0 * self.discount - 1.0) / (2.0 * self.discount)
+
+    def floors(self) -> np.ndarray:
+        """spread_floor for each learned parameter, 0 for the others (6, PARAM_NAMES order)."""
+        return np.array([self.spread_floor if p in self.learn else 0.0 for p in PARAM_NAMES])
+
+
+@dataclass(frozen=True)
+class CoadaptEstimate(FilterEstimate):
+    """A :class:`FilterEstimate` with the parameter posterior: params_mean (6, weighted mean of
+    each parameter, PARAM_NAMES order and units), params_lo / params_hi (its 5 % and 95 %
+    weighted quantiles); outliers: samples of the trial the t likelihood treated as outliers."""
+
+    params_mean: np.ndarray = None
+    params_lo: np.ndarray = None
+    params_hi: np.ndarray = None
+    outliers: int = 0
+
+
+class CoadaptiveFilter(ParticleFilter):
+    """A particle filter over W_hat and the participant's own HML parameters.
+
+    Arguments as :class:`ParticleFilter`; ``params`` supplies the parameters not learned (and
+    a, dt); ``prior`` is the population prior of the learned ones; ``coadapt`` the tuning.
+    Thread-safety as in :class:`ParticleFilter`.
+    """
+
+    def __init__(self, params: HMLParams, w_hat0, phi, W, C, prior: ParamPrior,
+                 settings: FilterSettings = FilterSettings(), coadapt: CoadaptSettings = CoadaptSettings(),
+                 seed: int = 0):
+        self.prior = prior
+        self.coadapt = coadapt
+        n = settings.n_particles
+        rng = np.random.default_rng(np.random.SeedSequence([int(seed), 2]))
+        theta = prior.sample(n, rng)
+        own = np.log(np.maximum(params.as_array()[:N_THETA], _TINY))
+        for a, name in enumerate(PARAM_NAMES):
+            if name not in coadapt.learn:
+                theta[:, a] = own[a]
+        self._theta = np.ascontiguousarray(theta)
+        self._outliers = 0
+        super().__init__(params, w_hat0, phi, W, C, settings, seed)
+
+    def update(self, trial: int, t, q, x, target) -> CoadaptEstimate:
+        """Filter one trial (arguments as :meth:`ParticleFilter.update`)."""
+        obs = self._observations(trial, t, q, x)
+        if obs is None:
+            return self._last
+        x, z_obs, steps = obs
+        with self._lock:
+            w_hat = self._w_hat.copy()
+            theta = self._theta.copy()
+            logw = self._logw.copy()
+        st, co = self.settings, self.coadapt
+        n_res, n_rec, n_miss, min_ess, n_out = coadapt_trial(
+            self._p, self.W, self.D, st.sigma_rad, float(co.outlier_dof), z_obs, x, steps,
+            np.asarray(target, dtype=float), w_hat, theta, logw, np.uint64(trial_seed(self.seed, trial)),
+            st.trial_drift, st.resample_below * st.n_particles, st.roughening, st.roughening_floor,
+            co.shrink, co.floors(), st.reseed_std, self.w_hat0.reshape(8))
+        est = self._summarise(trial, w_hat, logw, (ess_of(logw), n_res, n_rec, n_miss, min_ess),
+                              theta, n_out)
+        with self._lock:
+            self._w_hat = w_hat
+            self._theta = theta
+            self._logw = logw
+            self._last = est
+            self.trials_done = trial + 1
+        return est
+
+    def _summarise(self, trial, w_hat, logw, stats, theta=None, outliers=0) -> CoadaptEstimate:
+        base = super()._summarise(trial, w_hat, logw, stats)
+        theta = self._theta if theta is None else theta
+        weights = np.empty(len(logw))
+        normalized_weights(logw, weights)
+        values = np.exp(theta)
+        lo = [weighted_quantile(values[:, a], weights, 0.05) for a in range(N_THETA)]
+        hi = [weighted_quantile(values[:, a], weights, 0.95) for a in range(N_THETA)]
+        return CoadaptEstimate(**vars(base), params_mean=weights @ values, params_lo=np.array(lo),
+                               params_hi=np.array(hi), outliers=int(outliers))
+
+    def params_cloud(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Copies of the particles' W_hat (N x 2 x 4), their parameters (N x 6, PARAM_NAMES
+        order, natural units) and normalised weights (N), all of the same trial."""
+        with self._lock:
+            w_hat = self._w_hat.copy()
+            theta = self._theta.copy()
+            logw = self._logw.copy()
+        weights = np.empty(len(logw))
+        normalized_weights(logw, weights)
+        return w_hat, np.exp(theta), weights
+
+    def checkpoint(self) -> dict[str, np.ndarray]:
+        """:meth:`ParticleFilter.checkpoint` plus ``log_params`` (N x 6)."""
+        out = super().checkpoint()
+        with self._lock:
+            out["log_params"] = self._theta.copy()
+        return out
+
+    def restore(self, state: dict) -> None:
+        """Continue from a :meth:`checkpoint`; one without ``log_params`` (a fixed-model
+        filter's) cannot be continued with co-adaptation."""
+        theta = state.get("log_params")
+        n = self.settings.n_particles
+        if theta is None:
+            raise EstimatorError("filter checkpoint holds no parameter cloud (recorded with "
+                                 "estimator.coadapt = false); resume with the same [estimator] settings")
+        theta = np.asarray(theta, dtype=float)
+        if theta.shape != (n, N_THETA) or not np.all(np.isfinite(theta)):
+            raise EstimatorError(f"filter checkpoint's parameter cloud has shape {theta.shape} or holds "
+                                 f"NaN (expected {n} x {N_THETA}); resume with the same [estimator] settings")
+        with self._lock:
+            self._theta = np.ascontiguousarray(theta)
+        super().restore(state)

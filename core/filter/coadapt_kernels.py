@@ -1,0 +1,367 @@
+"""numba kernels of the co-adapted particle filter (``cache=True, nogil=True``; no fastmath).
+
+The co-adapted filter (:mod:`core.filter.coadapt`) learns the participant's own HML parameters
+together with W_hat. It is the marginalised filter of :mod:`core.filter.kernels` with three
+differences:
+
+- every particle carries its own learning parameters ``theta[i]`` = log [gamma, eta, mu, k_P,
+  sigma_u, sigma_q] (natural values in ``pe[i]``, packed as :meth:`core.model.HMLParams.as_array`),
+  so its command law, learning rule and noise are its own;
+- the Kalman covariance of ``(z_j, s_j)`` is per particle (``pzz``, ``pzs``, ``pss``, N x 4): its
+  decay ``1 - dt eta_i (mu_i + D_j G_jj)`` and command noise ``sigma_u,i^2 dt D_j`` depend on the
+  particle's parameters, and the predictive densities of particles with different covariances
+  are compared with their log determinants. ``G = W_bar^T W_bar`` is the cloud's mean W_hat at
+  the trial start, as in the fixed filter, so that the diagonal approximation of the covariance
+  (the cross-synergy coupling left out) does not make the weights prefer one W_hat over another
+  for its predicted variance;
+- the observation is heavy-tailed: the innovation ``r = z_obs - z[i]`` is weighted by a
+  multivariate Student-t density with ``nu`` degrees of freedom and the particle's predictive
+  covariance ``S`` as scale (:func:`student_t_logpdf`), and the Kalman update inflates the glove
+  noise by ``(nu + r^T S^-1 r) / (nu + 4)`` (the weight of t-distributed noise in its
+  scale-mixture form, Roth, Ozkan & Gustafsson 2013), so a glove spike neither collapses the
+  cloud nor drags its means. ``nu = inf`` is the Gaussian likelihood of the fixed filter.
+
+Static parameters in a particle filter degenerate: resampling only ever removes values. At
+every resampling the parameters take a Liu-West kernel move (Liu & West 2001): new particle j
+with ancestor i gets ``theta_j = a theta_i + (1 - a) m + h L xi``, ``m`` and ``V = L L^T`` the
+cloud's weighted mean and covariance before resampling, ``a = (3 delta - 1) / (2 delta)`` for a
+discount ``delta`` and ``h^2 = 1 - a^2``, which keeps the cloud's mean and covariance while
+refreshing its values (:func:`liu_west_move`). W_hat is dynamic and keeps the fixed filter's
+roughening and per-trial drift.
+
+Randomness: sample k of a trial draws from :mod:`core.random` seeded with
+:func:`core.filter.kernels.sample_seed` ``(seed, k)``, in this order: at sample 0 the trial's
+drift of W_hat (N x 8); per model step the perceptual noise of d (N x 4); the re-seed draws
+when the cloud degenerated (N x 8); when resampling the uniform, the roughening draws (N x 8)
+and the Liu-West draws (N x 6).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from core.filter.kernels import (ess_of, normalized_weights, sample_seed, systematic_indices,
+                                 weighted_w_stats)
+from core.model import A, DT, ETA, MU, SIGMA_U, synergy_step
+from core.random import normal, seed_state, uniform
+
+#: The learnable parameters, in the order of ``theta`` (the first six of HMLParams.as_array).
+N_THETA = 6
+
+
+@njit(cache=True, nogil=True)
+def student_t_logpdf(r2, logdet, nu, dim):
+    """Log density of a ``dim``-variate Student-t with ``nu`` degrees of freedom at a point whose
+    squared Mahalanobis distance from the centre is ``r2``, for a scale matrix with log
+    determinant ``logdet``. ``nu = inf`` gives the Gaussian density."""
+    if not np.isfinite(nu):
+        return -0.5 * (dim * math.log(2.0 * math.pi) + logdet + r2)
+    return (math.lgamma(0.5 * (nu + dim)) - math.lgamma(0.5 * nu) - 0.5 * dim * math.log(nu * math.pi)
+            - 0.5 * logdet - 0.5 * (nu + dim) * math.log1p(r2 / nu))
+
+
+@njit(cache=True, nogil=True)
+def weighted_theta_stats(theta, weights, mean, cov):
+    """Weighted mean (6) and covariance (6 x 6) of the parameter cloud ``theta`` (N x 6)."""
+    n, m = theta.shape
+    total = 0.0
+    for a in range(m):
+        mean[a] = 0.0
+        for b in range(m):
+            cov[a, b] = 0.0
+    for i in range(n):
+        total += weights[i]
+        for a in range(m):
+            mean[a] += weights[i] * theta[i, a]
+    for a in range(m):
+        mean[a] /= total
+    for i in range(n):
+        wi = weights[i]
+        for a in range(m):
+            da = theta[i, a] - mean[a]
+            for b in range(a + 1):
+                cov[a, b] += wi * da * (theta[i, b] - mean[b])
+    for a in range(m):
+        for b in range(a + 1):
+            cov[a, b] /= total
+            cov[b, a] = cov[a, b]
+
+
+@njit(cache=True, nogil=True)
+def cholesky_psd(cov, out):
+    """Lower Cholesky factor of a positive semi-definite ``cov`` into ``out``; a direction
+    without variance (a fixed parameter, or round-off) gets a zero column instead of failing."""
+    m = cov.shape[0]
+    for a in range(m):
+        for b in range(m):
+            out[a, b] = 0.0
+    for j in range(m):
+        acc = cov[j, j]
+        for k in range(j):
+            acc -= out[j, k] * out[j, k]
+        if not (acc > 1e-14 * max(cov[j, j], 1e-300)):
+            continue
+        ljj = math.sqrt(acc)
+        out[j, j] = ljj
+        for i in range(j + 1, m):
+            acc = cov[i, j]
+            for k in range(j):
+                acc -= out[i, k] * out[j, k]
+            out[i, j] = acc / ljj
+
+
+@njit(cache=True, nogil=True)
+def liu_west_move(theta_old, idx, mean, chol, shrink, state, theta_new):
+    """Liu-West kernel move: ``theta_new[j] = shrink * theta_old[idx[j]] + (1 - shrink) * mean
+    + sqrt(1 - shrink^2) * chol @ xi_j`` with standard normal ``xi_j`` (6 draws per particle, in
+    particle order). For ancestors drawn in proportion to the weights under which ``mean`` and
+    ``chol chol^T`` are the cloud's mean and covariance, the new cloud keeps both."""
+    n, m = theta_new.shape
+    h = math.sqrt(max(1.0 - shrink * shrink, 0.0))
+    xi = np.empty(m)
+    for j in range(n):
+        for a in range(m):
+            xi[a] = normal(state)
+        i = idx[j]
+        for a in range(m):
+            acc = 0.0
+            for b in range(a + 1):
+                acc += chol[a, b] * xi[b]
+            theta_new[j, a] = shrink * theta_old[i, a] + (1.0 - shrink) * mean[a] + h * acc
+
+
+@njit(cache=True, nogil=True)
+def natural_params(theta, fixed, pe):
+    """Per-particle packed parameters ``pe`` (N x 8): exp(theta) for the six learnable ones,
+    ``fixed[6:8]`` (a, dt) after them."""
+    n = theta.shape[0]
+    for i in range(n):
+        for a in range(N_THETA):
+            pe[i, a] = math.exp(theta[i, a])
+        pe[i, A] = fixed[A]
+        pe[i, DT] = fixed[DT]
+
+
+@njit(cache=True, nogil=True)
+def _resample(st, logw, weights, idx, work, state, rough_h, rough_floor, shrink, theta_floor, fixed):
+    """Systematic resampling of every per-particle array in ``st``; roughening of W_hat and
+    the Liu-West move of theta (in place), its covariance at least ``theta_floor^2`` (6) on the
+    diagonal."""
+    w_hat, s, d, z, pzz, pzs, pss, theta, pe = st
+    w_new, s_new, d_new, z_new, pzz_new, pzs_new, pss_new, theta_new, mean8, std8, mean6, cov6, chol6 = work
+    n = w_hat.shape[0]
+    normalized_weights(logw, weights)
+    weighted_w_stats(w_hat, weights, mean8, std8)
+    weighted_theta_stats(theta, weights, mean6, cov6)
+    for a in range(N_THETA):
+        cov6[a, a] = max(cov6[a, a], theta_floor[a] * theta_floor[a])
+    cholesky_psd(cov6, chol6)
+    systematic_indices(weights, uniform(state), idx)
+    for jn in range(n):
+        a_i = idx[jn]
+        for r in range(2):
+            for c in range(4):
+                w_new[jn, r, c] = w_hat[a_i, r, c]
+        for j in range(4):
+            s_new[jn, j] = s[a_i, j]
+            d_new[jn, j] = d[a_i, j]
+            z_new[jn, j] = z[a_i, j]
+            pzz_new[jn, j] = pzz[a_i, j]
+            pzs_new[jn, j] = pzs[a_i, j]
+            pss_new[jn, j] = pss[a_i, j]
+    for jn in range(n):
+        for a in range(8):
+            w_hat[jn, a // 4, a % 4] = w_new[jn, a // 4, a % 4] + rough_h * max(std8[a], rough_floor) * normal(state)
+        for j in range(4):
+            s[jn, j] = s_new[jn, j]
+            d[jn, j] = d_new[jn, j]
+            z[jn, j] = z_new[jn, j]
+            pzz[jn, j] = pzz_new[jn, j]
+            pzs[jn, j] = pzs_new[jn, j]
+            pss[jn, j] = pss_new[jn, j]
+        logw[jn] = 0.0
+    liu_west_move(theta, idx, mean6, chol6, shrink, state, theta_new)
+    for jn in range(n):
+        for a in range(N_THETA):
+            theta[jn, a] = theta_new[jn, a]
+    natural_params(theta, fixed, pe)
+
+
+@njit(cache=True, nogil=True)
+def coadapt_trial(fixed, W, D, sigma_rad, nu, z_obs, x_obs, steps, target, w_hat, theta, logw,
+                  seed, trial_drift, resample_below, rough_h, rough_floor, shrink, theta_floor,
+                  reseed_std, fallback_mean):
+    """Run the co-adapted filter over one trial's samples, in place on ``w_hat`` (N x 2 x 4),
+    ``theta`` (N x 6, log parameters) and ``logw`` (N). ``fixed`` (8) supplies a and dt.
+
+    A trial starts with s = d = 0, z at the first observation, every particle's covariance at
+    ``P_zz = sigma_rad^2 D_j``, ``P_zs = P_ss = 0``, and every W_hat entry takes a random step
+    ``N(0, trial_drift^2)``. Sample k: ``steps[k]`` Euler-Maruyama steps of
+    :func:`core.model.synergy_step` with each particle's own parameters (command law seeing the
+    cursor ``x_obs[k - 1]``); then the heavy-tailed observation weighting and the inflated
+    Kalman update (module docstring). A non-finite observation is skipped (missing). When no
+    weight stays finite the cloud's W_hat is re-seeded ``N(mean, reseed_std^2)`` around the last
+    estimate (``fallback_mean`` if that is not finite), its z at the observation, s = d = 0; the
+    parameters are kept. ESS below ``resample_below`` (a count): systematic resampling, W_hat
+    roughening, Liu-West move of theta with shrinkage ``shrink``, the move's covariance at
+    least ``theta_floor^2`` per parameter (6, log units; 0 for a parameter not learned), so that
+    a cloud whose weights fell on one particle in one step can still spread again. After the
+    last sample, particles whose W_hat is not finite (parameters the Euler step cannot
+    integrate) are resampled away.
+
+    Returns ``(n_resampled, n_recovered, n_missing, min_ess, n_outliers)``; an outlier is an
+    observation whose inflation factor, weighted over the cloud, exceeds 10.
+    """
+    n = w_hat.shape[0]
+    T = z_obs.shape[0]
+    dt = fixed[DT]
+    sq_d = np.sqrt(D)
+    var_obs = np.empty(4)
+    for j in range(4):
+        var_obs[j] = sigma_rad * sigma_rad * D[j]
+    pe = np.empty((n, 8))
+    natural_params(theta, fixed, pe)
+    s = np.zeros((n, 4))
+    d = np.zeros((n, 4))
+    z = np.zeros((n, 4))
+    pzz = np.zeros((n, 4))
+    pzs = np.zeros((n, 4))
+    pss = np.zeros((n, 4))
+    st = (w_hat, s, d, z, pzz, pzs, pss, theta, pe)
+    work = (np.empty_like(w_hat), np.empty_like(s), np.empty_like(d), np.empty_like(z),
+            np.empty_like(pzz), np.empty_like(pzs), np.empty_like(pss), np.empty_like(theta),
+            np.empty(8), np.empty(8), np.empty(N_THETA), np.empty((N_THETA, N_THETA)),
+            np.empty((N_THETA, N_THETA)))
+    weights = np.empty(n)
+    idx = np.empty(n, dtype=np.int64)
+    ll = np.empty(n)
+    lam = np.empty(n)
+    mean8 = np.empty(8)
+    std8 = np.empty(8)
+    x_tmp = np.empty(2)
+    zero4 = np.zeros(4)
+    nu_q = np.empty(4)
+    state = np.empty(4, dtype=np.uint64)
+    n_res = 0
+    n_rec = 0
+    n_miss = 0
+    n_out = 0
+    min_ess = np.inf
+    g_bar = np.zeros(4)
+    normalized_weights(logw, weights)
+    if weighted_w_stats(w_hat, weights, mean8, std8):
+        for j in range(4):
+            g_bar[j] = mean8[j] * mean8[j] + mean8[4 + j] * mean8[4 + j]
+    for k in range(T):
+        seed_state(sample_seed(seed, k), state)
+        if k == 0:
+            for i in range(n):
+                for j in range(4):
+                    z[i, j] = z_obs[0, j] if np.isfinite(z_obs[0, j]) else 0.0
+                    pzz[i, j] = var_obs[j]
+                for a in range(8):
+                    w_hat[i, a // 4, a % 4] += trial_drift * normal(state)
+        kk = k - 1 if k > 0 else 0
+        for _ in range(steps[k]):
+            for i in range(n):
+                p = pe[i]
+                x_tmp[0] = x_obs[kk, 0]  # synergy_step advances its cursor argument
+                x_tmp[1] = x_obs[kk, 1]
+                for j in range(4):
+                    nu_q[j] = sq_d[j] * normal(state)
+                for j in range(4):
+                    z[i, j] += dt * s[i, j]
+                for j in range(4):
+                    dec = 1.0 - dt * p[ETA] * (p[MU] + D[j] * g_bar[j])
+                    if not (dec >= 0.0):
+                        dec = 0.0
+                    dec = min(dec, 1.0)
+                    # P <- F P F^T + Q with F = [[1, dt], [0, dec]]
+                    a_zz = pzz[i, j] + 2.0 * dt * pzs[i, j] + dt * dt * pss[i, j]
+                    a_zs = dec * (pzs[i, j] + dt * pss[i, j])
+                    pss[i, j] = dec * dec * pss[i, j] + p[SIGMA_U] * p[SIGMA_U] * dt * D[j]
+                    pzz[i, j] = a_zz
+                    pzs[i, j] = a_zs
+                synergy_step(p, W, D, x_tmp, w_hat[i], d[i], s[i], target, zero4, nu_q)
+        if k == 0:
+            continue
+        y = z_obs[k]
+        if not (np.isfinite(y[0]) and np.isfinite(y[1]) and np.isfinite(y[2]) and np.isfinite(y[3])):
+            n_miss += 1
+            continue
+        best = -np.inf
+        for i in range(n):
+            r2 = 0.0
+            logdet = 0.0
+            for j in range(4):
+                sj = pzz[i, j] + var_obs[j]
+                r = y[j] - z[i, j]
+                r2 += r * r / sj
+                logdet += math.log(sj)
+            v = logw[i] + student_t_logpdf(r2, logdet, nu, 4)
+            if not (v == v):  # a particle that overflowed: weight 0 (NaN would spoil the ESS)
+                v = -np.inf
+            ll[i] = v
+            lam[i] = (nu + r2) / (nu + 4.0) if np.isfinite(nu) else 1.0
+            if v > best:
+                best = v
+        if not np.isfinite(best):
+            n_rec += 1
+            normalized_weights(logw, weights)
+            if not weighted_w_stats(w_hat, weights, mean8, std8):
+                for a in range(8):
+                    mean8[a] = fallback_mean[a]
+            for i in range(n):
+                for a in range(8):
+                    w_hat[i, a // 4, a % 4] = mean8[a] + reseed_std * normal(state)
+                for j in range(4):
+                    z[i, j] = y[j]
+                    s[i, j] = 0.0
+                    d[i, j] = 0.0
+                    pzz[i, j] = var_obs[j]
+                    pzs[i, j] = 0.0
+                    pss[i, j] = 0.0
+                logw[i] = 0.0
+            continue
+        lam_mean = 0.0
+        wsum = 0.0
+        for i in range(n):
+            logw[i] = ll[i] - best
+            wi = math.exp(logw[i])
+            wsum += wi
+            lam_mean += wi * lam[i]
+            for j in range(4):
+                sj = pzz[i, j] + lam[i] * var_obs[j]
+                r = y[j] - z[i, j]
+                gz = pzz[i, j] / sj
+                gs = pzs[i, j] / sj
+                z[i, j] += gz * r
+                s[i, j] += gs * r
+                n_ss = pss[i, j] - gs * pzs[i, j]
+                pzs[i, j] = (1.0 - gz) * pzs[i, j]
+                pzz[i, j] = (1.0 - gz) * pzz[i, j]
+                pss[i, j] = n_ss
+        if lam_mean / wsum > 10.0:
+            n_out += 1
+        e = ess_of(logw)
+        if e < min_ess:
+            min_ess = e
+        if e < resample_below:
+            n_res += 1
+            _resample(st, logw, weights, idx, work, state, rough_h, rough_floor, shrink, theta_floor, fixed)
+    # a particle whose parameters the Euler step cannot integrate (W_hat overflowed to NaN) has
+    # weight 0; it must not reach the next trial or the summaries: resample it away
+    n_bad = 0
+    for i in range(n):
+        ok = logw[i] == logw[i] and logw[i] > -np.inf
+        for a in range(8):
+            ok = ok and np.isfinite(w_hat[i, a // 4, a % 4])
+        if not ok:
+            logw[i] = -np.inf
+            n_bad += 1
+    if 0 < n_bad < n:
+        n_res += 1
+        _resample(st, logw, weights, idx, work, state, rough_h, rough_floor, shrink, theta_floor, fixed)
+    return n_res, n_rec, n_miss, min_ess, n_out

@@ -1,0 +1,154 @@
+"""When the curriculum decides: planning ahead, the decision deadline and the fallback.
+
+The curriculum plans trial k+1 in a daemon thread while trial k runs (or, with
+``plan_ahead = False``, once trial k has ended); the game takes the decision when trial k+1
+starts, waiting at most the deadline (``protocol.decision_deadline_s``, seconds). A plugin that
+is late, fails or returns something that is not an admissible :class:`Decision` is replaced by
+its ``fallback`` curriculum (loaded from the registry; "random" is the last resort), and the
+decision is marked as a fallback. Calls to the plugin never overlap: while a late call still
+runs, later trials get the fallback at once (:attr:`DecisionScheduler.running_late`).
+"""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import threading
+import time
+from dataclasses import replace
+from typing import Callable
+
+import numpy as np
+
+from core.curriculum import Curriculum, Decision, PlanContext, admissible, random_decision
+from core.errors import PluginError, SessionAborted
+from plugins import registry
+
+
+class DecisionScheduler:
+    """Plans the curriculum's decisions for the runner.
+
+    ``context(k, current)`` builds the PlanContext of trial k (without the belief);
+    ``belief()`` returns the estimator's belief as a future (None without an estimator);
+    ``log(kind, message)`` records an event; ``check_abort()`` raises when the session is being
+    aborted (a wait for a decision honours it within 0.1 s).
+    """
+
+    def __init__(self, curriculum: Curriculum, deadline_s: float,
+                 context: Callable[[int, int], PlanContext], belief: Callable[[], cf.Future | None],
+                 log: Callable[[str, str], None], check_abort: Callable[[], None]):
+        self.curriculum = curriculum
+        self.deadline_s = deadline_s
+        self.context = context
+        self.belief = belief
+        self.log = log
+        self.check_abort = check_abort
+        self._gate = threading.Lock()  # one curriculum call at a time (see _job)
+        self._late: cf.Future | None = None  # a plan that missed its deadline
+
+    @property
+    def running_late(self) -> bool:
+        """True while a curriculum call that missed its deadline still runs: until it returns,
+        later plans cannot start and their trials get the fallback at once."""
+        late = self._late
+        return late is not None and not late.done()
+
+    def submit(self, k: int, current: int, deferred: bool = True) -> cf.Future | None:
+        """Start planning trial k (from target ``current``) in a daemon thread (a hung plugin
+        cannot keep the process alive) and return its future. A curriculum with
+        ``plan_ahead = False`` is planned only when the trial before has ended: then this
+        returns None and :meth:`take` submits."""
+        if deferred and not self.curriculum.plan_ahead:
+            return None
+        belief = self.belief() if self.curriculum.uses_belief else None
+        future = cf.Future()
+        threading.Thread(target=self._job, args=(future, self.context(k, current), belief),
+                         name=f"curriculum-trial-{k + 1}", daemon=True).start()
+        return future
+
+    @staticmethod
+    def repeat(decision: Decision) -> cf.Future:
+        """A future already holding ``decision`` (an interrupted trial is run again)."""
+        future = cf.Future()
+        future.set_result((decision, 0.0))
+        return future
+
+    def take(self, k: int, current: int, future: cf.Future | None) -> tuple[Decision, float, float]:
+        """The decision for trial k, waiting at most the deadline, otherwise the fallback:
+        (decision, planning_ms, waited_ms)."""
+        deadline = self.deadline_s
+        t = time.perf_counter()
+        if future is None:
+            future = self.submit(k, current, deferred=False)
+        planning_ms = np.nan
+        name = self.curriculum.name
+        fallback = self.curriculum.fallback
+        try:
+            if self.running_late and future.cancel():
+                raise cf.TimeoutError
+            decision, planning_ms = self._result(future, deadline)
+            if not isinstance(decision, Decision) or decision.chosen not in admissible(current):
+                raise PluginError(f"returned {decision!r}, not a Decision among {admissible(current)}")
+        except cf.TimeoutError:
+            if future.cancelled() or future.cancel():  # never started: an earlier plan ran late
+                why = "is still busy with an earlier plan that missed its deadline"
+            else:
+                why = f"missed the {deadline:g} s deadline"
+                self._late = future
+            self.log("warning", f"curriculum '{name}' {why} for trial {k + 1}; "
+                     f"the {fallback} fallback chose the target")
+            decision = self._fallback(k, current)
+        except SessionAborted:
+            raise
+        except Exception as exc:  # noqa: BLE001 - a failing plugin must not end the session
+            self._failed(k, exc)
+            decision = self._fallback(k, current)
+        waited_ms = (time.perf_counter() - t) * 1e3
+        return decision, planning_ms, waited_ms
+
+    def _failed(self, k, exc):
+        self.log("error", f"curriculum '{self.curriculum.name}' failed for trial {k + 1} "
+                 f"({type(exc).__name__}: {exc}); the {self.curriculum.fallback} fallback chose the target")
+
+    def _fallback(self, k: int, current: int) -> Decision:
+        """The curriculum's configured fallback, marked as a fallback."""
+        context = self.context(k, current)
+        name = self.curriculum.fallback
+        if name != "random":
+            try:
+                return replace(registry.load(name)().choose(context), fallback=True)
+            except Exception as exc:  # noqa: BLE001 - then random, the fallback of last resort
+                self.log("error", f"{name} fallback failed for trial {k + 1} "
+                         f"({type(exc).__name__}: {exc}); a random target was used")
+        return random_decision(current, context.seed, fallback=True)
+
+    def _result(self, future: cf.Future, timeout: float):
+        """``future.result(timeout)``, waiting in slices of 0.1 s so that an abort is honoured."""
+        end = time.monotonic() + timeout
+        while True:
+            self.check_abort()
+            try:
+                return future.result(timeout=max(0.0, min(0.1, end - time.monotonic())))
+            except cf.TimeoutError:
+                if time.monotonic() >= end:
+                    raise
+
+    def _job(self, future: cf.Future, context: PlanContext, belief: cf.Future | None) -> None:
+        """Run the plugin in its daemon thread, one call at a time (a late earlier call is
+        waited for unless this one is given up meanwhile); ``belief`` is the estimator's belief
+        as a future of the estimator thread, i.e. after every trial in ``context.history``."""
+        while not self._gate.acquire(timeout=0.02):
+            if future.cancelled():
+                return
+        try:
+            if not future.set_running_or_notify_cancel():
+                return
+            t = time.perf_counter()
+            try:
+                if belief is not None:
+                    context = replace(context, belief=belief.result())
+                decision = self.curriculum.choose(context)
+            except BaseException as exc:  # noqa: BLE001 - handed to take()
+                future.set_exception(exc)
+            else:
+                future.set_result((decision, (time.perf_counter() - t) * 1e3))
+        finally:
+            self._gate.release()

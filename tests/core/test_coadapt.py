@@ -1,0 +1,236 @@
+"""The co-adapted particle filter: its heavy-tailed likelihood, the Liu-West move, learning a
+participant who is not the filter's model, spikes and dropouts, repeatability and checkpoints
+(numbers checked against independent computations: scipy, numpy)."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from core.errors import EstimatorError
+from core.filter import FilterSettings, ParticleFilter
+from core.filter.coadapt import PARAM_NAMES, CoadaptSettings, CoadaptiveFilter, ParamPrior
+from core.filter.coadapt_kernels import cholesky_psd, liu_west_move, student_t_logpdf, weighted_theta_stats
+from core.filter.kernels import systematic_indices
+from core.model import HMLParams
+from core.random import seed_state
+from tests.core.test_filter import PARAMS, W_HAT0, simulated_session
+
+#: the model the filters assume: not the participant's (PARAMS, gamma 0.5)
+WRONG = HMLParams(0.05, 2.0, 3.3, 2.0, 1.0, 0.3)
+PRIOR = ParamPrior(tuple(np.log(WRONG.as_array()[:6])), (1.5, 0.5, 0.3, 0.5, 0.3, 1.0))
+
+
+@pytest.mark.parametrize("nu", [1.0, 4.0, 30.0])
+def test_student_t_density_equals_scipys(nu):
+    rng = np.random.default_rng(1)
+    scale = np.diag([0.3, 1.2, 2.0, 0.05])  # the kernel's predictive covariance is diagonal
+    for r in rng.standard_normal((5, 4)) * 2:
+        r2 = float(r @ np.linalg.solve(scale, r))
+        logdet = float(np.log(np.linalg.det(scale)))
+        want = stats.multivariate_t(loc=np.zeros(4), shape=scale, df=nu).logpdf(r)
+        assert student_t_logpdf(r2, logdet, nu, 4) == pytest.approx(want, rel=1e-10, abs=1e-10)
+    # one dimension: the plain t with scale sqrt(s)
+    assert student_t_logpdf(2.5 ** 2 / 0.7, np.log(0.7), nu, 1) == pytest.approx(
+        stats.t(df=nu, scale=np.sqrt(0.7)).logpdf(2.5), rel=1e-10)
+    # nu = inf is the Gaussian
+    assert student_t_logpdf(1.7, np.log(0.7), np.inf, 1) == pytest.approx(
+        stats.norm(scale=np.sqrt(0.7)).logpdf(np.sqrt(1.7 * 0.7)), rel=1e-12)
+
+
+def test_cholesky_psd_factors_definite_and_singular_covariances():
+    rng = np.random.default_rng(2)
+    a = rng.standard_normal((6, 6))
+    cov = a @ a.T + 0.1 * np.eye(6)
+    out = np.empty((6, 6))
+    cholesky_psd(cov, out)
+    np.testing.assert_allclose(out, np.linalg.cholesky(cov), rtol=1e-12, atol=1e-12)
+    cov[2, :] = cov[:, 2] = 0.0  # a parameter that is not learned has no variance
+    cholesky_psd(cov, out)
+    np.testing.assert_allclose(out @ out.T, cov, atol=1e-12)
+    assert np.all(out[:, 2] == 0)
+
+
+def test_liu_west_move_keeps_the_weighted_clouds_mean_and_covariance():
+    """A skewed, correlated, weighted cloud: after resampling and the move, the new cloud's
+    plain mean and covariance equal the old cloud's weighted ones (numpy), while every value is
+    refreshed; the shrinkage alone (no move) would lose variance."""
+    rng = np.random.default_rng(3)
+    n = 200_000
+    base = rng.standard_normal((n, 6))
+    theta = np.column_stack([base[:, 0], 0.5 * base[:, 0] + base[:, 1], np.exp(0.5 * base[:, 2]),
+                             base[:, 3] ** 2, -2 + 0.1 * base[:, 4], np.zeros(n) + 1.5])
+    w = np.exp(0.4 * base[:, 0] - 0.3 * base[:, 3])
+    w /= w.sum()
+    m_want = w @ theta
+    c_want = ((theta - m_want) * w[:, None]).T @ (theta - m_want)
+    mean, cov, chol = np.empty(6), np.empty((6, 6)), np.empty((6, 6))
+    weighted_theta_stats(theta, w, mean, cov)
+    np.testing.assert_allclose(mean, m_want, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(cov, c_want, rtol=1e-9, atol=1e-12)
+    cholesky_psd(cov, chol)
+    idx = np.empty(n, dtype=np.int64)
+    systematic_indices(w, 0.37, idx)
+    state = np.empty(4, dtype=np.uint64)
+    seed_state(11, state)
+    new = np.empty_like(theta)
+    shrink = (3 * 0.95 - 1) / (2 * 0.95)
+    liu_west_move(theta, idx, mean, chol, shrink, state, new)
+    sd = np.sqrt(np.diag(c_want))
+    se = sd / np.sqrt(n)
+    assert np.all(np.abs(new.mean(axis=0) - m_want) <= 5 * se + 1e-12)
+    got = np.cov(new.T)
+    var_se = np.sqrt(2.0 / n) * np.diag(c_want) * 3  # skewed columns: wider than Gaussian
+    assert np.all(np.abs(np.diag(got) - np.diag(c_want)) <= 5 * var_se + 1e-12)
+    np.testing.assert_allclose(got[0, 1], c_want[0, 1], rtol=0.05)
+    np.testing.assert_allclose(new[:, 5], 1.5, rtol=1e-12)  # a static value without spread stays
+    assert np.mean(new[:, 0] == theta[idx, 0]) == 0, "the move refreshes every learned value"
+    shrunk_only = shrink * theta[idx] + (1 - shrink) * m_want
+    assert np.var(shrunk_only[:, 0]) < 0.95 * c_want[0, 0]
+
+
+@pytest.fixture(scope="module")
+def session():
+    return simulated_session(40)
+
+
+def run(session, cls="coadapt", n=300, seed=5, trials=None, data=None, coadapt=CoadaptSettings()):
+    phi, W, C, clean, _ = session
+    data = data or clean
+    if cls == "coadapt":
+        f = CoadaptiveFilter(WRONG, W_HAT0, phi, W, C, PRIOR, FilterSettings(n_particles=n), coadapt, seed=seed)
+    else:
+        f = ParticleFilter(WRONG, W_HAT0, phi, W, C, FilterSettings(n_particles=n), seed=seed)
+    return f, [f.update(k, *data[k]) for k in range(trials or len(data))]
+
+
+def test_without_spread_and_with_a_gaussian_likelihood_it_is_the_fixed_filter(session):
+    """A prior without spread at the model's parameters, no move floor and nu = inf: the
+    co-adapted kernel's per-particle covariances are all equal, and it computes what the
+    fixed filter's kernel computes (its extra draws come after the fixed filter's at each
+    sample, whose generator is seeded afresh)."""
+    phi, W, C, data, _ = session
+    own = ParamPrior(tuple(np.log(PARAMS.as_array()[:6])), (0.0,) * 6)
+    co = CoadaptiveFilter(PARAMS, W_HAT0, phi, W, C, own, FilterSettings(n_particles=200),
+                          CoadaptSettings(spread_floor=0.0, outlier_dof=np.inf), seed=3)
+    fixed = ParticleFilter(PARAMS, W_HAT0, phi, W, C, FilterSettings(n_particles=200), seed=3)
+    resampled = 0
+    for k in range(8):
+        a, b = co.update(k, *data[k]), fixed.update(k, *data[k])
+        np.testing.assert_allclose(a.w_hat_mean, b.w_hat_mean, rtol=1e-9, atol=1e-12)
+        assert a.fme_mean == pytest.approx(b.fme_mean, rel=1e-9) and a.resampled == b.resampled
+        np.testing.assert_allclose(a.params_mean, PARAMS.as_array()[:6], rtol=1e-12)
+        resampled += a.resampled
+    assert resampled >= 1, "the resampling path (with its Liu-West move) must be exercised"
+
+
+def test_coadaptation_tracks_a_participant_the_fixed_filter_gets_wrong(session):
+    """The participant learns ten times faster than the filters' model says (gamma 0.5, not
+    0.05): the fixed filter lags behind the learning, the co-adapted one learns gamma."""
+    phi, W, C, data, truth = session
+    slow = dataclasses.replace(PARAMS, gamma=0.05)
+    prior = ParamPrior(tuple(np.log(slow.as_array()[:6])), (1.5, 0, 0, 0, 0, 0))
+    fixed = ParticleFilter(slow, W_HAT0, phi, W, C, FilterSettings(n_particles=300), seed=5)
+    fixed = [fixed.update(k, *data[k]) for k in range(len(data))]
+    f = CoadaptiveFilter(slow, W_HAT0, phi, W, C, prior, FilterSettings(n_particles=300), seed=5)
+    co = [f.update(k, *data[k]) for k in range(len(data))]
+    rmse = {name: np.sqrt(np.mean((np.array([e.fme_mean for e in ests]) - truth) ** 2))
+            for name, ests in (("fixed", fixed), ("co", co))}
+    assert truth[0] - truth[-1] > 0.2, "the learner must learn for the test to mean something"
+    assert rmse["co"] < 0.05 and rmse["co"] < 0.5 * rmse["fixed"], rmse
+    last = co[-1]
+    g = PARAM_NAMES.index("gamma")
+    assert last.params_mean.shape == (6,)
+    tol = 1e-12 * last.params_mean
+    assert np.all(last.params_lo <= last.params_mean + tol) and np.all(last.params_mean <= last.params_hi + tol)
+    # gamma moved from the prior's 0.05 to within a factor 1.5 of the participant's 0.5
+    assert PARAMS.gamma / 1.5 < last.params_mean[g] < 1.5 * PARAMS.gamma, last.params_mean[g]
+    assert last.params_lo[g] < last.params_hi[g]
+
+
+def test_spikes_and_dropouts_do_not_collapse_the_cloud(session):
+    """Glove spikes (0.5 rad on every joint for one sample) and dropouts (NaN) in a few trials:
+    the Student-t filter's estimate stays near the clean run's; the Gaussian one's does not."""
+    phi, W, C, clean, truth = session
+    rng = np.random.default_rng(4)
+    dirty = []
+    for t, q, x, target in clean:
+        q = q.copy()
+        for k in rng.choice(np.arange(5, len(q)), 3, replace=False):
+            q[k] += 0.5 * rng.choice([-1, 1], q.shape[1])
+        q[rng.integers(5, len(q) - 10):][:4] = np.nan
+        dirty.append((t, q, x, target))
+    _, ref = run(session, trials=20)
+    _, robust = run(session, trials=20, data=dirty)
+    _, gauss = run(session, trials=20, data=dirty, coadapt=CoadaptSettings(outlier_dof=np.inf))
+    fme = lambda ests: np.array([e.fme_mean for e in ests])  # noqa: E731
+    err_robust = np.sqrt(np.mean((fme(robust) - truth[:20]) ** 2))
+    err_gauss = np.sqrt(np.mean((fme(gauss) - truth[:20]) ** 2))
+    assert err_robust < 0.06, err_robust
+    assert np.max(np.abs(fme(robust) - fme(ref))) < 0.1
+    assert all(e.missing == 4 for e in robust)
+    assert sum(e.outliers for e in robust) >= 3 * 20 * 0.9
+    assert err_gauss > 1.5 * err_robust, (err_gauss, err_robust)
+
+
+def test_repeats_for_a_seed_and_a_checkpoint_continues_exactly(session):
+    f, full = run(session, trials=6)
+    f3, _ = run(session, trials=3)
+    state = f3.checkpoint()
+    assert state["log_params"].shape == (300, 6)
+    phi, W, C, data, _ = session
+    fresh = CoadaptiveFilter(WRONG, W_HAT0, phi, W, C, PRIOR, FilterSettings(n_particles=300), seed=5)
+    fresh.restore(state)
+    rest = [fresh.update(k, *data[k]) for k in range(3, 6)]
+    np.testing.assert_array_equal(rest[-1].w_hat_mean, full[-1].w_hat_mean)
+    np.testing.assert_array_equal(rest[-1].params_mean, full[-1].params_mean)
+    _, other = run(session, trials=3, seed=6)
+    assert not np.array_equal(other[-1].params_mean, full[2].params_mean)
+    w_hat, params, weights = fresh.params_cloud()
+    assert params.shape == (300, 6) and weights.sum() == pytest.approx(1.0)
+    np.testing.assert_allclose(weights @ params, rest[-1].params_mean)
+
+
+def test_parameters_not_learned_stay_at_the_models_values_and_bad_settings_raise(session):
+    _, ests = run(session, trials=3, coadapt=CoadaptSettings(learn=("gamma", "k_P")))
+    for name in ("eta", "mu", "sigma_u", "sigma_q"):
+        a = PARAM_NAMES.index(name)
+        assert ests[-1].params_lo[a] == pytest.approx(WRONG.as_array()[a])
+        assert ests[-1].params_hi[a] == pytest.approx(WRONG.as_array()[a])
+    assert ests[-1].params_hi[0] > ests[-1].params_lo[0]
+    with pytest.raises(EstimatorError, match="learn"):
+        CoadaptSettings(learn=("gamma", "alpha"))
+    with pytest.raises(EstimatorError, match="discount"):
+        CoadaptSettings(discount=0.2)
+    with pytest.raises(EstimatorError, match="outlier_dof"):
+        CoadaptSettings(outlier_dof=0.0)
+    f, _ = run(session, "fixed", trials=1)
+    co, _ = run(session, trials=1)
+    with pytest.raises(EstimatorError, match="coadapt = false"):
+        co.restore(f.checkpoint())
+
+
+def test_population_prior_is_the_spread_of_the_fits():
+    fits = [HMLParams(0.1, 3, 2, 1.3, 0.9, 0.1), HMLParams(0.01, 1, 4, 2, 1.1, 0.5), PARAMS]
+    prior = ParamPrior.population(fits)
+    logs = np.log([f.as_array()[:6] for f in fits])
+    np.testing.assert_allclose(prior.log_mean, logs.mean(axis=0))
+    np.testing.assert_allclose(prior.log_sd, logs.std(axis=0, ddof=1))
+    with pytest.raises(EstimatorError):
+        ParamPrior.population(fits[:1])
+
+
+def test_every_coadapt_kernel_is_compiled_nogil_and_cached():
+    import inspect
+
+    from numba.core.registry import CPUDispatcher
+
+    import core.filter.coadapt_kernels as mod
+
+    for name, obj in vars(mod).items():
+        if inspect.isfunction(obj) and obj.__module__ == mod.__name__:
+            raise AssertionError(f"{name} is not compiled")
+        if isinstance(obj, CPUDispatcher) and obj.py_func.__module__ == mod.__name__:
+            assert obj.targetoptions.get("nogil") and obj._cache.__class__.__name__ != "NullCache", name

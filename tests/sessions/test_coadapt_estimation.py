@@ -1,0 +1,144 @@
+"""The co-adapted estimator in a session: `[estimator] coadapt`, the parameter posterior in the
+session file (/estimates/params_*, names in an attribute), its checkpoint and resume."""
+from __future__ import annotations
+
+import h5py
+import numpy as np
+import pytest
+
+from core.errors import ConfigError
+from core.filter.coadapt import PARAM_NAMES, CoadaptiveFilter, ParamPrior
+from core.filter import FilterSettings
+from sessions.config import resolve
+from sessions.config import POPULATION
+from sessions.events import EstimateReady
+from sessions.estimation import make_estimator
+from sessions.resources import load_preset
+from sessions.resume import resume_session
+from sessions.session_file import read_session
+from sessions.simulate import build_simulated
+
+SMALL = {"protocol.blocks": 2, "protocol.trials_per_block": 3, "protocol.familiarization_s": 1.0,
+         "calibration.hold_s": 0.8, "calibration.settle_s": 0.5, "estimator.particles": 150,
+         "estimator.coadapt": True}
+
+
+def config(**extra):
+    return resolve({**SMALL, **extra})
+
+
+def test_coadapt_is_off_by_default_and_reads_its_keys():
+    assert make_estimator(resolve({})).coadapt is None
+    est = make_estimator(config(**{"estimator.coadapt_params": ["gamma", "k_P"],
+                                   "estimator.coadapt_discount": 0.9, "estimator.outlier_dof": 7.0}))
+    assert est.coadapt.learn == ("gamma", "k_P") and est.coadapt.discount == 0.9
+    assert est.coadapt.outlier_dof == 7.0
+    # the prior is the spread of the six published fits, computed here independently
+    logs = np.log([load_preset(n).params.as_array()[:6] for n in POPULATION])
+    np.testing.assert_allclose(est.prior.log_mean, logs.mean(axis=0))
+    np.testing.assert_allclose(est.prior.log_sd, logs.std(axis=0, ddof=1))
+
+
+@pytest.mark.parametrize("key, value", [
+    ("estimator.coadapt", "yes"),
+    ("estimator.coadapt", 1),
+    ("estimator.coadapt_params", ["gamma", "alpha"]),
+    ("estimator.coadapt_params", "gamma"),
+    ("estimator.coadapt_discount", 0.1),
+    ("estimator.coadapt_discount", "high"),
+    ("estimator.coadapt_spread_floor", -1.0),
+    ("estimator.outlier_dof", 0.0),
+    ("estimator.coadapt_population", ["kamboj2024-s01"]),
+    ("estimator.coadapt_population", ["kamboj2024-s01", "nobody"]),
+])
+def test_bad_coadapt_settings_are_config_errors_naming_the_key(key, value):
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        make_estimator(config(**{key: value}))
+
+
+@pytest.fixture(scope="module")
+def session_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("co") / "s.h5"
+    cfg = config(**{"session.seed": 4, "session.model": "kamboj2024-s03"})
+    session = build_simulated(cfg, path, estimator=make_estimator(cfg))
+    assert session.runner.run() == "completed"
+    return path
+
+
+def test_the_session_file_holds_the_parameter_posterior_with_its_names(session_file):
+    d = read_session(session_file)
+    e = d.tables["estimates"]
+    for col in ("params_mean", "params_lo", "params_hi"):
+        assert e[col].shape == (6, 6)
+    tol = 1e-12 * e["params_mean"]  # a parameter not learned: mean, lo and hi equal up to round-off
+    assert np.all(e["params_lo"] <= e["params_mean"] + tol) and np.all(e["params_mean"] <= e["params_hi"] + tol)
+    assert np.all(e["params_lo"][:, 0] < e["params_hi"][:, 0])  # gamma, learned, has a band
+    with h5py.File(session_file, "r") as f:
+        names = [n.decode() if isinstance(n, bytes) else n for n in f["estimates/params_mean"].attrs["names"]]
+    assert names == list(PARAM_NAMES)
+    assert d.fixed["estimator/log_params"].shape == (150, 6)
+    # an independent filter over the file's stream gives what the runner wrote
+    fx, s, t = d.fixed, d.tables["stream"], d.tables["trials"]
+    preset = load_preset("kamboj2024-s03")
+    prior = ParamPrior.population([load_preset(n).params for n in POPULATION])
+    f = CoadaptiveFilter(preset.params, preset.w_hat0(fx["calibration/W"]), fx["calibration/Phi"],
+                         fx["calibration/W"], fx["calibration/C"], prior, FilterSettings(n_particles=150), seed=4)
+    for k in range(6):
+        sel = s["trial"] == k
+        est = f.update(k, s["t"][sel], s["q"][sel], s["x"][sel], t["target"][k])
+    np.testing.assert_array_equal(est.params_mean, e["params_mean"][-1])
+    np.testing.assert_array_equal(f.checkpoint()["log_params"], fx["estimator/log_params"])
+
+
+def test_an_interrupted_coadapted_session_resumes_with_its_parameter_cloud(tmp_path, monkeypatch):
+    cfg = config(**{"session.seed": 8, "protocol.trials_per_block": 12})
+    old = tmp_path / "old.h5"
+    session = build_simulated(cfg, old, estimator=make_estimator(cfg),
+                              subscribers=((EstimateReady, lambda e: e.trial == 2 and session.runner.abort()),))
+    assert session.runner.run() == "aborted"
+    before = read_session(old)
+    done = int(before.fixed["estimator/trials_done"])
+    assert 3 <= done < 24
+    restored = {}
+    original = CoadaptiveFilter.restore
+
+    def spy(self, state):
+        original(self, state)
+        restored["log_params"] = self.checkpoint()["log_params"]
+
+    monkeypatch.setattr(CoadaptiveFilter, "restore", spy)
+    resumed = resume_session(old, tmp_path / "new.h5", estimator=make_estimator(cfg))
+    assert resumed.runner.run() == "completed"
+    # the resumed filter started from the old file's parameter cloud, not a fresh prior draw
+    np.testing.assert_array_equal(restored["log_params"], before.fixed["estimator/log_params"])
+    d = read_session(tmp_path / "new.h5")
+    np.testing.assert_array_equal(d.tables["estimates"]["trial"], np.arange(24))
+    assert d.tables["estimates"]["params_mean"].shape == (24, 6)
+    np.testing.assert_array_equal(d.tables["estimates"]["params_mean"][:done],
+                                  before.tables["estimates"]["params_mean"][:done])
+
+
+def test_a_fixed_model_file_cannot_be_resumed_with_coadaptation(tmp_path):
+    fixed = resolve({**SMALL, "estimator.coadapt": False, "protocol.trials_per_block": 12})
+    old = tmp_path / "old.h5"
+    session = build_simulated(fixed, old, estimator=make_estimator(fixed),
+                              subscribers=((EstimateReady, lambda e: e.trial == 2 and session.runner.abort()),))
+    assert session.runner.run() == "aborted"
+    from core.errors import EstimatorError
+
+    with pytest.raises(EstimatorError, match="coadapt = false"):
+        resume_session(old, tmp_path / "new.h5", estimator=make_estimator(config())).runner.run()
+
+
+def test_the_belief_carries_each_particles_parameters_for_the_planner():
+    from sessions.simulate import build_simulated as build
+
+    cfg = config(**{"session.seed": 2, "protocol.blocks": 1, "protocol.trials_per_block": 2})
+    est = make_estimator(cfg)
+    assert build(cfg, None, estimator=est).runner.run() == "completed"
+    belief = est.belief()
+    w_hat, params, weights = est.filter.params_cloud()
+    assert belief.params.shape == (150, 8)
+    np.testing.assert_array_equal(belief.params[:, :6], params)
+    np.testing.assert_array_equal(belief.params[:, 6:], np.tile(est.params.as_array()[6:], (150, 1)))
+    np.testing.assert_array_equal(belief.w_hat, w_hat)
