@@ -17,9 +17,11 @@ import time
 from pathlib import Path
 
 import h5py
+import numpy as np
 
 from core.errors import NotASessionFile, SessionFileError
 from sessions.file_lock import WriterLock
+from sessions.cut_writes import fletcher32, unwritten, written_rows
 from sessions.session_file import FORMAT, read_chunks
 from sessions.superblock import clear_write_flags, write_flags
 
@@ -34,12 +36,33 @@ def backup_name(path: Path) -> Path:
     return candidate
 
 
-def damaged_chunks(ds: h5py.Dataset) -> list[tuple[int, int]]:
-    """Row ranges [start, stop) of the chunks of ``ds`` that cannot be read (bad checksum)."""
+def _mend_chunks(ds: h5py.Dataset) -> list[str]:
+    """Lines naming the chunks of ``ds`` that fail their checksum. A flush that a kill cut off is
+    mended (sessions/cut_writes.py): a last chunk whose write was cut short is written again with
+    the rows flushed before it and a checksum that holds, and rows never written are removed."""
+    name = ds.name
     try:
-        return read_chunks(ds)[1]
+        values, lost, salvaged = read_chunks(ds)
     except (OSError, RuntimeError):
-        return [(0, ds.shape[0] if ds.shape else 1)]
+        return [f"damaged: {name} cannot be read"]
+    lines = [f"damaged: {name} rows {start}-{stop - 1} fail their checksum (the other rows read "
+             "normally)" for start, stop in lost]
+    if salvaged is not None:
+        start = (ds.shape[0] - 1) // ds.chunks[0] * ds.chunks[0]  # the last chunk's first row
+        chunk = np.full(ds.chunks, unwritten(ds.dtype), dtype=ds.dtype)
+        chunk[:salvaged - start] = values[start:salvaged]
+        data = chunk.tobytes()
+        ds.id.write_direct_chunk((start,) + (0,) * (ds.ndim - 1),
+                                 data + fletcher32(data).to_bytes(4, "little"))
+        ds.resize(salvaged, axis=0)
+        lines.append(f"mended: {name}: its last chunk, cut off by the crash while it was written, "
+                     f"was written again with the {salvaged} rows flushed before")
+    written = written_rows(ds, values)
+    if written is not None:
+        ds.resize(written, axis=0)
+        lines.append(f"mended: {name}: rows from {written} on, never written by the flush the crash "
+                     "cut off, were removed")
+    return lines
 
 
 def _check_and_equalise(f: h5py.File) -> list[str]:
@@ -52,9 +75,7 @@ def _check_and_equalise(f: h5py.File) -> list[str]:
         appendable = {}
         for col in list(node):
             ds = node[col]
-            for start, stop in damaged_chunks(ds):
-                lines.append(f"damaged: /{group}/{col} rows {start}-{stop - 1} fail their checksum "
-                             "(the other rows read normally)")
+            lines += _mend_chunks(ds)
             if ds.maxshape and ds.maxshape[0] is None:
                 appendable[col] = ds
         if appendable:

@@ -27,6 +27,7 @@ import h5py
 import numpy as np
 
 from core.errors import NotASessionFile, SessionFileError
+from sessions.cut_writes import salvage_last_chunk, unwritten, written_rows
 from sessions.file_lock import WriterLock, in_use_text
 
 FORMAT = "curriculum-console-session"
@@ -149,8 +150,10 @@ class SessionWriter:
         columns = {**{k: (*v, {}) for k, v in appendable(n_joints).items()}, **(extra_appendable or {})}
         for name, (dtype, row, ds_attrs) in columns.items():
             chunk_rows = 4096 if name.startswith("stream/") else 256
+            numeric = dtype is not STR
             ds = f.create_dataset(name, shape=(0, *row), maxshape=(None, *row), dtype=dtype,
-                                  chunks=(chunk_rows, *row), fletcher32=dtype is not STR)
+                                  chunks=(chunk_rows, *row), fletcher32=numeric,
+                                  fillvalue=unwritten(dtype) if numeric else None)
             for key, value in ds_attrs.items():  # attributes cannot be created in SWMR mode
                 ds.attrs[key] = value
         for name, (dtype, shape) in {**fixed(n_joints), **(extra_fixed or {})}.items():
@@ -180,6 +183,26 @@ class SessionWriter:
     def _pending_bytes(self) -> int:
         return sum(rows * row_bytes(self._n_joints, group) for group, rows in self._pending_rows.items())
 
+    def _write_queued(self, name: str, grown: dict[str, int]) -> None:
+        """Append the rows queued for dataset ``name``; ``grown`` records its row count before."""
+        parts = self._pending[name]
+        if not parts:
+            return
+        ds = self._datasets[name]
+        n = self._rows[name]
+        row = self._row_shape[name]
+        text = ds.dtype == STR
+        rows = [np.asarray(p, dtype=object).reshape(-1) if text
+                else np.asarray(p).reshape((-1, *row)) for p in parts]
+        data = np.concatenate(rows) if len(rows) > 1 else rows[0]
+        grown[name] = n
+        if text:
+            ds.resize(n + len(data), axis=0)
+            ds[n:] = data
+        else:
+            _append_rows(ds, n, np.ascontiguousarray(data, dtype=ds.dtype))
+        self._rows[name] = n + len(data)
+
     def flush(self, stop_when_low: bool = True) -> None:
         """Append every queued row and flush the file to disk, all or nothing: if anything
         fails or is interrupted on the way, the datasets already grown are cut back and the
@@ -197,24 +220,17 @@ class SessionWriter:
                                 f"last {self._pending_rows.get('trials', 0)} queued trial row(s) "
                                 "did not fit")
         grown: dict[str, int] = {}
+        # the trial rows last, after a flush of everything else: a trial row on disk means its
+        # samples were written in full before it (a kill can cut one write short, see read_chunks)
+        trial_rows = [name for name in self._pending if name.startswith("trials/")]
+        others = [name for name in self._pending if name not in trial_rows]
         try:
-            for name, parts in self._pending.items():
-                if not parts:
-                    continue
-                ds = self._datasets[name]
-                n = self._rows[name]
-                row = self._row_shape[name]
-                text = ds.dtype == STR
-                rows = [np.asarray(p, dtype=object).reshape(-1) if text
-                        else np.asarray(p).reshape((-1, *row)) for p in parts]
-                data = np.concatenate(rows) if len(rows) > 1 else rows[0]
-                grown[name] = n
-                if text:
-                    ds.resize(n + len(data), axis=0)
-                    ds[n:] = data
-                else:
-                    _append_rows(ds, n, np.ascontiguousarray(data, dtype=ds.dtype))
-                self._rows[name] = n + len(data)
+            for name in others:
+                self._write_queued(name, grown)
+            if others and trial_rows:
+                self.f.flush()
+            for name in trial_rows:
+                self._write_queued(name, grown)
         except BaseException:
             for name, n in grown.items():
                 self._datasets[name].id.set_extent((n, *self._row_shape[name]))
@@ -352,13 +368,19 @@ def read_session(path: str | Path) -> SessionData:
     return data
 
 
-def read_chunks(ds: h5py.Dataset) -> tuple[np.ndarray, list[tuple[int, int]]]:
-    """A dataset read chunk by chunk: (values, lost row ranges [start, stop)). Rows of a chunk
-    that fails its checksum are NaN, and an integer or boolean column with lost rows comes back
-    as float64 so that they can be (a stand-in such as -1 or 0 would read as a real value:
-    "outside a trial", "not interrupted"); strings lost are ""."""
+def read_chunks(ds: h5py.Dataset) -> tuple[np.ndarray, list[tuple[int, int]], int | None]:
+    """A dataset read chunk by chunk: (values, lost row ranges [start, stop), salvaged).
+
+    Rows of a chunk that fails its checksum are NaN, and an integer or boolean column with lost
+    rows comes back as float64 so that they can be (a stand-in such as -1 or 0 would read as a
+    real value: "outside a trial", "not interrupted"); strings lost are "".
+
+    The dataset's last chunk failing may be a write cut off by ``kill -9`` (sessions/cut_writes.py):
+    when its checksum proves it, the column is cut to the rows flushed before that write and
+    ``salvaged`` is their number (None otherwise), and no rows of it are reported lost.
+    """
     if ds.chunks is None or not ds.shape:
-        return ds[()], []
+        return ds[()], [], None
     out = np.zeros(ds.shape, dtype=object if ds.dtype == STR else ds.dtype)
     lost = []
     rows = ds.chunks[0]
@@ -368,6 +390,14 @@ def read_chunks(ds: h5py.Dataset) -> tuple[np.ndarray, list[tuple[int, int]]]:
             out[start:stop] = ds[start:stop]
         except (OSError, RuntimeError):
             lost.append((start, stop))
+    salvaged = None
+    if lost and lost[-1][1] == ds.shape[0]:
+        kept = salvage_last_chunk(ds, lost[-1][0])
+        if kept is not None:
+            start = lost.pop()[0]
+            out = out[:start + len(kept)]
+            out[start:] = kept
+            salvaged = len(out)
     if lost:
         if ds.dtype == STR:
             fill = ""
@@ -375,7 +405,7 @@ def read_chunks(ds: h5py.Dataset) -> tuple[np.ndarray, list[tuple[int, int]]]:
             out, fill = out.astype(np.float64), np.nan
         for start, stop in lost:
             out[start:stop] = fill
-    return out, lost
+    return out, lost, salvaged
 
 
 def _read_group(node, group: str, data: SessionData) -> None:
@@ -390,14 +420,24 @@ def _read_group(node, group: str, data: SessionData) -> None:
             value = ds[()]
         except Exception:  # noqa: BLE001 - a damaged chunk: keep the others
             try:
-                value, lost = read_chunks(ds)
+                value, lost, salvaged = read_chunks(ds)
             except Exception as exc:  # noqa: BLE001 - report any unreadable dataset
                 data.problems.append(f"{group}/{col} cannot be read ({exc})")
                 continue
-            ranges = ", ".join(f"{a}-{b - 1}" for a, b in lost)
-            data.problems.append(f"{group}/{col}: rows {ranges} are lost (a chunk fails its "
-                                 "checksum); the other rows are read normally")
+            if lost:
+                ranges = ", ".join(f"{a}-{b - 1}" for a, b in lost)
+                data.problems.append(f"{group}/{col}: rows {ranges} are lost (a chunk fails its "
+                                     "checksum); the other rows are read normally")
+            if salvaged is not None:
+                data.problems.append(f"{group}/{col}: the last write was cut off by a kill; the "
+                                     f"{salvaged} rows flushed before it are kept (verified by the "
+                                     "chunk's checksum), the rows of that flush are dropped")
         if ds.maxshape and ds.maxshape[0] is None:
+            written = written_rows(ds, value)
+            if written is not None:
+                data.problems.append(f"{group}/{col}: rows from {written} on were never written (a "
+                                     "flush cut off by a kill); the rows before are kept")
+                value = value[:written]
             if ds.dtype == STR:
                 value = np.array([v.decode() if isinstance(v, bytes) else v for v in value], dtype=object)
             table[col] = value
