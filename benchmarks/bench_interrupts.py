@@ -4,8 +4,9 @@ Starts the real command line (120 trials, seed 3) N times and, at a random momen
 file appears, sends SIGINT (or SIGKILL with --kill). For SIGINT it measures the time from the
 signal to the process's exit and checks the file: status "aborted", one aborted event, exit
 status 130. For both it counts rows written twice (a trial index twice in /trials, /decisions or
-/estimates, or a stream time stamp not after the one before). Prints the figures quoted in
-docs/reliability.md.
+/estimates, or a stream time stamp not after the one before), and for SIGKILL the kills that
+landed inside a chunk's write (the reader names them "cut off by a kill", sessions/cut_writes.py)
+and the files with rows lost. Prints the figures quoted in docs/reliability.md.
 
     python benchmarks/bench_interrupts.py [--runs 20] [--kill] [--seed 1]
 """
@@ -49,7 +50,7 @@ def main() -> None:
     rng = random.Random(args.seed)
     sig = signal.SIGKILL if args.kill else signal.SIGINT
     cli = [sys.executable, "-m", "console.cli", "simulate"]
-    waits, held, dups, bad = [], [], 0, 0
+    waits, held, dups, bad, cut, lost = [], [], 0, 0, 0, 0
     with tempfile.TemporaryDirectory() as tmp:
         subprocess.run([*cli, "--out", f"{tmp}/warm.h5", *ARGS], check=True)  # warm the caches
         for i in range(args.runs):
@@ -66,6 +67,8 @@ def main() -> None:
             d = read_session(path)
             held.append(d.rows("trials"))
             dups += duplicated_rows(d)
+            cut += any("cut off by a kill" in problem for problem in d.problems)
+            lost += any("are lost" in problem for problem in d.problems)
             if not args.kill and rc != 0:  # rc 0: the run had ended before the signal
                 kinds = list(d.tables["events"]["kind"])
                 bad += not (rc == 130 and d.attrs["status"] == "aborted" and kinds.count("aborted") == 1)
@@ -73,6 +76,8 @@ def main() -> None:
     print(f"{name} at {args.runs} random moments: trials held {held}")
     print(f"  signal to exit: median {np.median(waits):.2f} s, max {max(waits):.2f} s")
     print(f"  rows duplicated: {dups}" + ("" if args.kill else f"; runs not ending 'aborted'/130: {bad}"))
+    if args.kill:
+        print(f"  kills inside a chunk's write: {cut}; files with rows lost: {lost}")
 
 
 if __name__ == "__main__":

@@ -86,7 +86,7 @@ def _load_session(path: Path) -> tuple[np.ndarray, np.ndarray]:
         # never in SWMR mode: SWMR readers retry damaged metadata for minutes
         with h5py.File(path, "r", locking=False) as f:
             t = f["stream/t"][()]
-            q = f["stream/q"][()]
+            q = f["stream/q"][()].astype(float)  # stored as float32; frames carry float64
     except OSError as e:
         if "already open for write" not in str(e):
             raise ReplayError(f"{path} cannot be read as HDF5 ({e}); it may be damaged") from e

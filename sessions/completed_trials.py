@@ -92,11 +92,12 @@ class _Samples:
         self.ok = all(c in stream for c in ("trial", "t", "x"))
         if self.ok:
             trial = np.asarray(stream["trial"])
-            self.t, self.x = np.asarray(stream["t"]), np.asarray(stream["x"])
+            # float64 for the kernels whichever way the file stores them (float32 since 2026-12)
+            self.t, self.x = np.asarray(stream["t"], dtype=float), np.asarray(stream["x"], dtype=float)
         else:
             trial, self.t, self.x = np.zeros(0, dtype=int), np.zeros(0), np.zeros((0, 2))
         # the joint angles of a damaged /stream/q are left empty (the cursor is still shown)
-        self.q = np.asarray(stream["q"]) if "q" in stream else np.zeros((len(self.t), 0))
+        self.q = np.asarray(stream["q"], dtype=float) if "q" in stream else np.zeros((len(self.t), 0))
         self.order = np.argsort(trial, kind="stable")
         self.sorted = trial[self.order]
 

@@ -38,6 +38,7 @@ import numpy as np
 from hardware.lsl_config import load_pylsl
 from hardware.source import GloveSource
 from sessions.events import LogEntry, PhaseChanged, TrialFinished
+from sessions.session_file import recorded
 
 FINGERS = ("thumb", "index", "middle", "ring", "pinky")
 NOMINAL_RATE_HZ = 100.0  #: the DK1's frame rate, the glove stream's nominal rate
@@ -186,10 +187,11 @@ class LslPublisher:
                 self._marker({"event": "trial_start", "target": list(self._trial_target)}, stamp)
                 self._trial_target = None
             self._trial_last = stamp
-            self.outlets["glove"].push_sample(np.asarray(q, dtype=np.float64), stamp)
+            # the values the session file stores (float32 precision, sent as float64)
+            self.outlets["glove"].push_sample(recorded(q), stamp)
             self.sent["glove"] += 1
             if self.mapping is not None:
-                self.outlets["cursor"].push_sample(self.mapping.cursor(q), stamp)
+                self.outlets["cursor"].push_sample(recorded(self.mapping.cursor(q)), stamp)
                 self.sent["cursor"] += 1
             if len(self.latencies) < MAX_LATENCIES:
                 self.latencies.append(self.lsl.local_clock() - stamp)

@@ -33,7 +33,7 @@ from sessions.estimate_pipeline import EstimatePipeline
 from sessions.events import (Calibrated, DecisionMade, EstimateReady, EventBus, GloveState, LogEntry,
                              PhaseChanged, SessionEvent, TrialFinished)
 from sessions.recorder import Recorder
-from sessions.session_file import DiskFullError, SessionWriter
+from sessions.session_file import DiskFullError, SessionWriter, recorded
 
 START_TARGET = 2  #: the session starts with the cursor at the centre target (2.5, 2.5)
 E = TypeVar("E", bound=SessionEvent)
@@ -553,6 +553,9 @@ class SessionRunner:
     def _commit_trial(self, k, block, start, target, ts, qs, xs, got, interrupted):
         if len(ts) == 0:
             return
+        # the trial's buffers (views) in place as the file stores them: the reach error, the
+        # filter and the returned TrialData then see exactly the file's samples
+        qs[...], xs[...] = recorded(qs), recorded(xs)
         duration = float(ts[-1] - ts[0])
         re = reach_error(ts - ts[0], xs, target)
         sot = straightness(xs, start, target)

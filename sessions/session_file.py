@@ -16,6 +16,7 @@ reads "running" until :meth:`SessionWriter.close` reopens the file to set the fi
 from __future__ import annotations
 
 import datetime as _dt
+import logging
 import os
 import shutil
 import tempfile
@@ -27,6 +28,7 @@ import h5py
 import numpy as np
 
 from core.errors import NotASessionFile, SessionFileError
+from sessions.compact import compact
 from sessions.cut_writes import salvage_last_chunk, unwritten, written_rows
 from sessions.file_lock import WriterLock, in_use_text
 
@@ -37,6 +39,7 @@ FORMAT_VERSION = 1
 LIBVER = ("v110", "v110")
 MAX_CANDIDATES = 4  #: decision columns hold up to this many candidates (padded with -1 / NaN)
 STR = h5py.string_dtype()
+log = logging.getLogger(__name__)
 
 
 #: Free space (bytes) a session keeps in reserve on its disk: when a flush would leave less, the
@@ -63,6 +66,13 @@ def check_free_space(path: str | Path, needed: int) -> None:
                             "choose --out on another disk")
 
 
+def recorded(values) -> np.ndarray:
+    """Joint angles or cursor positions rounded to the float32 the file stores them in, as
+    float64. The session computes with exactly what it records (the filter's input, the reach
+    error, the LSL streams), so that a session file replays its session bit for bit."""
+    return np.asarray(values, dtype=np.float32).astype(np.float64)
+
+
 def row_bytes(n_joints: int, group: str) -> int:
     """Bytes of one row of ``group`` as stored (strings counted as 64 bytes)."""
     total = 0
@@ -77,7 +87,9 @@ def appendable(n_joints: int) -> dict[str, tuple]:
     """Every appendable dataset: path -> (dtype, shape of one row)."""
     k = MAX_CANDIDATES
     return {
-        "stream/t": ("f8", ()), "stream/q": ("f8", (n_joints,)), "stream/x": ("f8", (2,)),
+        # joint angles (rad) and cursor (game units) as float32: 1e-7 resolution, 1000 times
+        # finer than the DK1's sensors; time stays float64 (microseconds after hours)
+        "stream/t": ("f8", ()), "stream/q": ("f4", (n_joints,)), "stream/x": ("f4", (2,)),
         "stream/trial": ("i4", ()),
         "calibration/q": ("f8", (n_joints,)), "calibration/labels": (STR, ()),
         "trials/trial": ("i4", ()), "trials/block": ("i4", ()), "trials/target": ("f8", (2,)), "trials/start": ("f8", (2,)),
@@ -250,7 +262,8 @@ class SessionWriter:
     def close(self, status: str, attrs: dict | None = None) -> None:
         """Flush, close, record the final ``status`` ("completed", "aborted", "interrupted" or
         "failed") and any root ``attrs`` known only now (a glove's id once it was connected),
-        and release the file's writer lock."""
+        compress the file (sessions/compact.py; left uncompressed if that fails, e.g. on a full
+        disk) and release the file's writer lock."""
         if self.f is None:
             return
         try:
@@ -265,6 +278,11 @@ class SessionWriter:
                 f.attrs["status"] = status
                 for key, value in (attrs or {}).items():
                     f.attrs[key] = value
+            try:
+                compact(self.path, LIBVER)
+            except (OSError, RuntimeError) as exc:
+                log.warning("%s was left uncompressed (%s); it is complete and reads normally",
+                            self.path, exc)
         finally:
             self._lock.release()
 

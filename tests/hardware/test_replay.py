@@ -81,7 +81,7 @@ def test_session_file_plays_its_stream(tmp_path):
     assert replay.kind == "session"
     frames = [replay.read(1.0) for _ in range(300)]
     np.testing.assert_allclose([f.t for f in frames], t - t[0])
-    np.testing.assert_array_equal([f.q for f in frames], q)
+    np.testing.assert_array_equal([f.q for f in frames], q.astype("f4"))  # as the file stores it
 
 
 def test_real_time_paces_frames_and_loops(tmp_path):

@@ -3,6 +3,9 @@
 The cut is made the way the kernel makes it: the chunk's bytes on disk are the new version up
 to a cut point and the previous version after it (both versions taken from HDF5 itself).
 """
+import shutil
+import subprocess
+
 import h5py
 import numpy as np
 import pytest
@@ -66,8 +69,8 @@ def test_the_checksum_sums_are_hdf5s(tmp_path):
 
 
 @pytest.mark.parametrize("column, cut, refused", [
-    ("stream/q", 100 * 160 + 4096 - 7, True),  # inside the rows of the cut flush, not on a row
-    ("stream/q", 160 * 4096 - 100, True),      # every row written, the checksum not
+    ("stream/q", 100 * 80 + 4096 - 7, True),   # inside the rows of the cut flush, not on a row
+    ("stream/q", 80 * 4096 - 100, True),       # every row written, the checksum not
     ("stream/t", 100 * 8 + 1, True),           # just past the earlier rows
     ("stream/t", 100 * 8, False),              # not a byte changed: the previous version
     ("trials/captured", 1, False),             # one-byte rows: the cut flush's row unreached
@@ -86,7 +89,7 @@ def test_a_cut_write_keeps_exactly_the_rows_flushed_before(tmp_path, column, cut
     assert d.rows(group) == (100 if group == "stream" else 1)
     assert any(column in p and "cut off by a kill" in p for p in d.problems), d.problems
     assert any(f"/{group} columns have unequal lengths" in p for p in d.problems)
-    np.testing.assert_array_equal(d.tables["stream"]["q"][:100], first["q"])
+    np.testing.assert_array_equal(d.tables["stream"]["q"][:100], first["q"].astype("f4"))
     if group == "trials":
         assert list(d.tables["trials"]["captured"]) == [0]
 
@@ -96,6 +99,9 @@ def test_a_cut_write_keeps_exactly_the_rows_flushed_before(tmp_path, column, cut
         values = f[column][()]  # the chunk's checksum holds again
     assert len(values) == (100 if group == "stream" else 1)
     assert read_session(path).problems == []
+    if shutil.which("h5dump"):  # HDF5 1.10's own tool reads the mended chunk (CI installs it)
+        out = subprocess.run(["h5dump", "-d", f"/{column}", str(path)], capture_output=True, text=True)
+        assert out.returncode == 0, out.stderr
 
 
 def test_damage_in_the_last_chunk_is_still_damage(tmp_path):

@@ -202,8 +202,8 @@ def test_a_full_disk_stops_the_session_cleanly(tmp_path):
         pytest.skip(f"LOUD SKIP: mounting a tmpfs failed ({mounted.stderr.strip()})")
     try:
         # too little space for a whole session: refused before any file exists
-        proc = subprocess.run([sys.executable, "-m", "console.cli", "simulate", "--trials", "240",
-                               "--blocks", "4", "--out", str(disk / "big.h5"), "--quiet"],
+        proc = subprocess.run([sys.executable, "-m", "console.cli", "simulate", "--trials", "960",
+                               "--blocks", "8", "--out", str(disk / "big.h5"), "--quiet"],
                               capture_output=True, text=True, timeout=600)
         assert proc.returncode == 2 and proc.stderr.startswith("curriculum-console: error: only")
         assert not (disk / "big.h5").exists()

@@ -121,7 +121,9 @@ def test_every_stream_arrives_as_the_session_file_has_it(tmp_path):
     finite = np.all(np.isfinite(st["x"][order]), axis=1)
     x = np.array(got["cursor"][0])
     assert len(x) == pub.sent["cursor"] == finite.sum()
-    np.testing.assert_allclose(x, st["x"][order][finite], atol=1e-9)
+    # the cursor is computed twice (outlet, runner) in float64 and each result rounded to float32:
+    # equal to within one float32 step (5e-7 at x = 5)
+    np.testing.assert_allclose(x, st["x"][order][finite], rtol=0, atol=5e-7)
     markers = [(json.loads(m[0]), s) for m, s in zip(*got["markers"])]
     assert len(markers) == pub.sent["markers"]
     starts = [(m, s) for m, s in markers if m["event"] == "trial_start"]

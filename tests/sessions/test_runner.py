@@ -40,7 +40,12 @@ def test_a_short_session_writes_a_complete_consistent_file(tmp_path):
         assert trials["re"][k] == pytest.approx(reach_error(t - t[0], x, trials["target"][k]))
         assert trials["sot"][k] == pytest.approx(straightness(x, trials["start"][k], trials["target"][k]))
         C, q_mean = d.fixed["calibration/C"], d.fixed["calibration/q_mean"]
-        np.testing.assert_allclose(x, (stream["q"][rows] - q_mean) @ C.T + 2.5, atol=1e-9)
+        # x was computed from the glove's float64 q, and both are stored as float32: equal to
+        # within the joint angles' rounding (half a float32 step) carried through C, plus x's own
+        q = stream["q"][rows]
+        step = 2.0**-24  # half a float32 step, relative
+        tol = np.abs(q) @ np.abs(C.T) * step + np.abs(x) * step + 1e-12
+        assert np.all(np.abs(x - ((q - q_mean) @ C.T + 2.5)) <= tol)
     # consecutive trials chain: each starts at the previous target, the first at the centre
     np.testing.assert_array_equal(trials["start"][0], TARGETS[2])
     np.testing.assert_array_equal(trials["start"][1:], trials["target"][:-1])

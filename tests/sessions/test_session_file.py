@@ -27,7 +27,7 @@ def test_rows_are_appended_and_read_back(tmp_path):
     assert d.attrs["format"] == FORMAT and d.attrs["status"] == "completed"
     assert d.attrs["participant"] == "P7" and d.attrs["seed"] == 3
     assert d.rows("stream") == 251
-    np.testing.assert_array_equal(d.tables["stream"]["q"][:250], q)
+    np.testing.assert_array_equal(d.tables["stream"]["q"][:250], q.astype("f4"))  # stored float32
     assert d.tables["stream"]["trial"][-1] == 0
     assert list(d.tables["events"]["message"]) == ["session paused"]
     assert d.fixed["calibration/unit"] == 0.25

@@ -1,0 +1,80 @@
+"""A closed session file is compressed in place, and nothing is lost when that fails."""
+import logging
+import shutil
+import subprocess
+
+import h5py
+import numpy as np
+import pytest
+
+import sessions.compact
+from sessions.session_file import SessionWriter, read_session
+
+ATTRS = {"participant": "P7", "curriculum": "random", "glove": "test", "seed": 3,
+         "config_toml": "", "software_version": "0"}
+
+
+def write_session(path, rng, close=True):
+    w = SessionWriter(path, ATTRS, n_joints=20)
+    q = np.cumsum(rng.normal(scale=1e-3, size=(3000, 20)), axis=0)  # smooth, like joint angles
+    w.append("stream", t=np.arange(3000) / 300, q=q, x=q[:, :2], trial=np.repeat(np.arange(3), 1000))
+    for k in range(3):
+        w.append("trials", trial=[k], block=[0], target=[[0.5, 4.5]], start=[[2.5, 2.5]],
+                 t_start=[float(k)], duration=[3.3], captured=[1], re=[(0.1, 0.2, 0.3)[k]], sot=[0.2],
+                 score=[90], interrupted=[0])
+    w.append("events", t=[0.5], kind=["note"], message=["hello"])
+    w.write_fixed("calibration/W", np.arange(8.0).reshape(2, 4))
+    if close:
+        w.close("completed")
+    else:
+        w.flush()
+    return w, q
+
+
+def test_a_closed_file_is_compressed_and_reads_back_the_same(tmp_path):
+    rng = np.random.default_rng(0)
+    path = tmp_path / "s.h5"
+    _, q = write_session(path, rng)
+    d = read_session(path)
+    assert d.problems == [] and d.attrs["status"] == "completed" and d.attrs["participant"] == "P7"
+    np.testing.assert_array_equal(d.tables["stream"]["q"], q.astype("f4"))
+    np.testing.assert_array_equal(d.tables["trials"]["re"], [0.1, 0.2, 0.3])
+    assert list(d.tables["events"]["message"]) == ["hello"]
+    np.testing.assert_array_equal(d.fixed["calibration/W"], np.arange(8.0).reshape(2, 4))
+    with h5py.File(path, "r") as f:
+        q_ds = f["stream/q"]
+        assert (q_ds.compression, q_ds.shuffle, q_ds.fletcher32) == ("gzip", True, True)
+        assert q_ds.maxshape == (None, 20) and q_ds.chunks == (4096, 20)
+        stored = q_ds.id.get_storage_size()
+    assert stored < 0.8 * q.astype("f4").nbytes  # smooth joint angles compress
+    assert not list(tmp_path.glob(".*compacting"))
+    if shutil.which("h5dump"):  # HDF5 1.10's tool reads the compressed file (CI installs it)
+        out = subprocess.run(["h5dump", "-d", "/stream/q", str(path)], capture_output=True, text=True)
+        assert out.returncode == 0, out.stderr
+
+
+def test_a_compaction_that_fails_leaves_the_complete_file(tmp_path, monkeypatch, caplog):
+    rng = np.random.default_rng(1)
+    path = tmp_path / "s.h5"
+    w, q = write_session(path, rng, close=False)
+    copied = []
+
+    def copy_then_fail(ds, group, name):
+        copied.append(name)
+        if len(copied) == 5:
+            raise OSError(28, "No space left on device")
+        real_copy(ds, group, name)
+
+    real_copy = sessions.compact._copy_dataset
+    monkeypatch.setattr(sessions.compact, "_copy_dataset", copy_then_fail)
+    with caplog.at_level(logging.WARNING):
+        w.close("completed")
+    assert "left uncompressed (" in caplog.text and "No space left" in caplog.text
+    assert not list(tmp_path.glob(".*compacting"))  # the partial copy is gone
+    d = read_session(path)
+    assert d.problems == [] and d.attrs["status"] == "completed"
+    np.testing.assert_array_equal(d.tables["stream"]["q"], q.astype("f4"))
+    with h5py.File(path, "r") as f:
+        assert f["stream/q"].compression is None
+    with pytest.raises(FileNotFoundError):
+        (tmp_path / ".s.h5.compacting").stat()
