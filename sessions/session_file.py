@@ -87,8 +87,8 @@ def appendable(n_joints: int) -> dict[str, tuple]:
     """Every appendable dataset: path -> (dtype, shape of one row)."""
     k = MAX_CANDIDATES
     return {
-        # joint angles (rad) and cursor (game units) as float32: 1e-7 resolution, 1000 times
-        # finer than the DK1's sensors; time stays float64 (microseconds after hours)
+        # joint angles (rad) and cursor (game units) as float32: a resolution of about 1e-7,
+        # far below the glove's angle noise (3e-3 rad); time stays float64 (us after hours)
         "stream/t": ("f8", ()), "stream/q": ("f4", (n_joints,)), "stream/x": ("f4", (2,)),
         "stream/trial": ("i4", ()),
         "calibration/q": ("f8", (n_joints,)), "calibration/labels": (STR, ()),
