@@ -19,6 +19,7 @@ from pathlib import Path
 import h5py
 
 COMPRESSION = {"compression": "gzip", "compression_opts": 4, "shuffle": True}
+BLOCK_ROWS = 2**16  #: rows copied at a time, so that a long session's stream never sits in memory whole
 
 
 def _copy_attrs(source, target) -> None:
@@ -36,8 +37,11 @@ def _copy_dataset(ds: h5py.Dataset, group: h5py.Group, name: str) -> None:
     elif ds.fillvalue is not None and ds.dtype.kind in "fiu":
         options = {"fillvalue": ds.fillvalue}
     copy = group.create_dataset(name, shape=ds.shape, dtype=ds.dtype, **options)
-    if ds.size:
-        copy[...] = ds[()]
+    if ds.ndim == 0:
+        copy[()] = ds[()]
+    else:
+        for start in range(0, ds.shape[0], BLOCK_ROWS):
+            copy[start:start + BLOCK_ROWS] = ds[start:start + BLOCK_ROWS]
     _copy_attrs(ds, copy)
 
 

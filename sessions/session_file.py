@@ -280,8 +280,8 @@ class SessionWriter:
                     f.attrs[key] = value
             try:
                 compact(self.path, LIBVER)
-            except (OSError, RuntimeError) as exc:
-                log.warning("%s was left uncompressed (%s); it is complete and reads normally",
+            except (OSError, RuntimeError, MemoryError) as exc:
+                log.warning("%s was left uncompressed (%r); it is complete and reads normally",
                             self.path, exc)
         finally:
             self._lock.release()

@@ -31,7 +31,8 @@ def write_session(path, rng, close=True):
     return w, q
 
 
-def test_a_closed_file_is_compressed_and_reads_back_the_same(tmp_path):
+def test_a_closed_file_is_compressed_and_reads_back_the_same(tmp_path, monkeypatch):
+    monkeypatch.setattr(sessions.compact, "BLOCK_ROWS", 700)  # several blocks, a partial last one
     rng = np.random.default_rng(0)
     path = tmp_path / "s.h5"
     _, q = write_session(path, rng)
