@@ -92,7 +92,7 @@ class _Samples:
         self.ok = all(c in stream for c in ("trial", "t", "x"))
         if self.ok:
             trial = np.asarray(stream["trial"])
-            # float64 for the kernels whichever way the file stores them (float32 since 2026-12)
+            # float64 for the kernels (the file stores the cursor and joint angles as float32)
             self.t, self.x = np.asarray(stream["t"], dtype=float), np.asarray(stream["x"], dtype=float)
         else:
             trial, self.t, self.x = np.zeros(0, dtype=int), np.zeros(0), np.zeros((0, 2))

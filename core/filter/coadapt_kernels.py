@@ -42,10 +42,9 @@ import math
 import numpy as np
 from numba import njit
 
-from core.filter.kernels import (ess_of, normalized_weights, sample_seed, systematic_indices,
-                                 weighted_w_stats)
+from core.filter.kernels import ess_of, normalized_weights, resample_cloud, sample_seed, weighted_w_stats
 from core.model import A, DT, ETA, MU, SIGMA_U, synergy_step
-from core.random import normal, seed_state, uniform
+from core.random import normal, seed_state
 
 #: The learnable parameters, in the order of ``theta`` (the first six of HMLParams.as_array).
 N_THETA = 6
@@ -152,36 +151,23 @@ def _resample(st, logw, weights, idx, work, state, rough_h, rough_floor, shrink,
     w_hat, s, d, z, pzz, pzs, pss, theta, pe = st
     w_new, s_new, d_new, z_new, pzz_new, pzs_new, pss_new, theta_new, mean8, std8, mean6, cov6, chol6 = work
     n = w_hat.shape[0]
-    normalized_weights(logw, weights)
-    weighted_w_stats(w_hat, weights, mean8, std8)
+    normalized_weights(logw, weights)  # the theta statistics before the weights are reset
     weighted_theta_stats(theta, weights, mean6, cov6)
     for a in range(N_THETA):
         cov6[a, a] = max(cov6[a, a], theta_floor[a] * theta_floor[a])
     cholesky_psd(cov6, chol6)
-    systematic_indices(weights, uniform(state), idx)
-    for jn in range(n):
+    # W_hat, s, d, z and logw exactly as the fixed filter resamples them (the same draws)
+    resample_cloud(w_hat, s, d, z, logw, weights, idx, w_new, s_new, d_new, z_new, mean8, std8,
+                   state, rough_h, rough_floor)
+    for jn in range(n):  # each particle's Kalman covariances follow it
         a_i = idx[jn]
-        for r in range(2):
-            for c in range(4):
-                w_new[jn, r, c] = w_hat[a_i, r, c]
         for j in range(4):
-            s_new[jn, j] = s[a_i, j]
-            d_new[jn, j] = d[a_i, j]
-            z_new[jn, j] = z[a_i, j]
             pzz_new[jn, j] = pzz[a_i, j]
             pzs_new[jn, j] = pzs[a_i, j]
             pss_new[jn, j] = pss[a_i, j]
-    for jn in range(n):
-        for a in range(8):
-            w_hat[jn, a // 4, a % 4] = w_new[jn, a // 4, a % 4] + rough_h * max(std8[a], rough_floor) * normal(state)
-        for j in range(4):
-            s[jn, j] = s_new[jn, j]
-            d[jn, j] = d_new[jn, j]
-            z[jn, j] = z_new[jn, j]
-            pzz[jn, j] = pzz_new[jn, j]
-            pzs[jn, j] = pzs_new[jn, j]
-            pss[jn, j] = pss_new[jn, j]
-        logw[jn] = 0.0
+    pzz[:] = pzz_new
+    pzs[:] = pzs_new
+    pss[:] = pss_new
     liu_west_move(theta, idx, mean6, chol6, shrink, state, theta_new)
     for jn in range(n):
         for a in range(N_THETA):

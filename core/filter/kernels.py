@@ -157,7 +157,7 @@ def weighted_w_stats(w_hat, weights, mean, std):
 
 
 @njit(cache=True, nogil=True)
-def _resample(w_hat, s, d, z, logw, weights, idx, w_new, s_new, d_new, z_new, mean, std,
+def resample_cloud(w_hat, s, d, z, logw, weights, idx, w_new, s_new, d_new, z_new, mean, std,
               state, rough_h, rough_floor):
     """Systematic resampling of the whole cloud, then roughening of W_hat (in place)."""
     n = w_hat.shape[0]
@@ -401,7 +401,7 @@ def filter_trial(p, W, D, sigma_rad, z_obs, x_obs, steps, target, w_hat, logw, s
             min_ess = e
         if e < resample_below:
             n_res += 1
-            _resample(w_hat, s, d, z, logw, weights, idx, w_new, s_new, d_new, z_new, mean, std,
+            resample_cloud(w_hat, s, d, z, logw, weights, idx, w_new, s_new, d_new, z_new, mean, std,
                       state, rough_h, rough_floor)
     return n_res, n_rec, n_miss, min_ess
 
