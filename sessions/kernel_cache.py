@@ -11,6 +11,7 @@ file and never needs it; a read-only install has no cache of ours to go stale.
 from __future__ import annotations
 
 import hashlib
+import os
 from pathlib import Path
 
 import numba
@@ -47,7 +48,9 @@ def clear_stale_kernels(root: Path | None = None) -> int:
         for path in stale:
             path.unlink(missing_ok=True)
         stamp.parent.mkdir(exist_ok=True)
-        stamp.write_text(digest)
+        part = stamp.with_name(f"{STAMP}.{os.getpid()}")  # a kill never leaves half a digest
+        part.write_text(digest)
+        os.replace(part, stamp)
         return len(stale)
     except OSError:
         return 0

@@ -16,6 +16,7 @@ reads "running" until :meth:`SessionWriter.close` reopens the file to set the fi
 from __future__ import annotations
 
 import datetime as _dt
+import errno
 import logging
 import os
 import shutil
@@ -263,7 +264,7 @@ class SessionWriter:
         """Flush, close, record the final ``status`` ("completed", "aborted", "interrupted" or
         "failed") and any root ``attrs`` known only now (a glove's id once it was connected),
         compress the file (sessions/compact.py; left uncompressed if that fails, e.g. on a full
-        disk) and release the file's writer lock."""
+        disk, or would leave less than the reserve free) and release the file's writer lock."""
         if self.f is None:
             return
         try:
@@ -279,6 +280,8 @@ class SessionWriter:
                 for key, value in (attrs or {}).items():
                     f.attrs[key] = value
             try:
+                if free_bytes(self.path) < self.path.stat().st_size + RESERVE_BYTES:
+                    raise OSError(errno.ENOSPC, "too little free space beside it for the compressed copy")
                 compact(self.path, LIBVER)
             except (OSError, RuntimeError, MemoryError) as exc:
                 log.warning("%s was left uncompressed (%r); it is complete and reads normally",

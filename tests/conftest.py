@@ -1,6 +1,7 @@
 """Shared fixtures: the real participant's data and small synthetic mappings."""
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import subprocess
@@ -64,6 +65,24 @@ def trials_written(path) -> int:
         return read_session(path).rows("trials") if Path(path).exists() else 0
     except SessionFileError:
         return 0
+
+
+@contextlib.contextmanager
+def small_disk(folder: Path, mib: int):
+    """A ``mib`` MiB tmpfs mounted at ``folder`` for the block's duration: a disk that really
+    fills up. Skips loudly where it cannot be mounted (not root, no mount command)."""
+    if os.geteuid() != 0 or not shutil.which("mount"):
+        pytest.skip(f"LOUD SKIP: a full-disk test mounts a {mib} MiB tmpfs and cannot here "
+                    "(not root, or no mount command)")
+    folder.mkdir(exist_ok=True)
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={mib}m", "tmpfs", str(folder)],
+                             capture_output=True, text=True)
+    if mounted.returncode:
+        pytest.skip(f"LOUD SKIP: mounting a tmpfs failed ({mounted.stderr.strip()})")
+    try:
+        yield folder
+    finally:
+        subprocess.run(["umount", str(folder)], capture_output=True)
 
 
 @pytest.fixture(scope="session")

@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 
 import sessions.compact
-from sessions.session_file import SessionWriter, read_session
+import sessions.session_file
+from sessions.session_file import LIBVER, SessionWriter, read_session
+from tests.conftest import small_disk
 
 ATTRS = {"participant": "P7", "curriculum": "random", "glove": "test", "seed": 3,
          "config_toml": "", "software_version": "0"}
@@ -79,3 +81,49 @@ def test_a_compaction_that_fails_leaves_the_complete_file(tmp_path, monkeypatch,
         assert f["stream/q"].compression is None
     with pytest.raises(FileNotFoundError):
         (tmp_path / ".s.h5.compacting").stat()
+
+
+def test_a_copy_that_does_not_read_back_equal_never_replaces_the_file(tmp_path, monkeypatch, caplog):
+    """h5py swallows the errors of a file's last writes at close (a full disk, an I/O error):
+    such a copy must be caught by reading it back, whatever went wrong in it."""
+    rng = np.random.default_rng(2)
+    path = tmp_path / "s.h5"
+    w, q = write_session(path, rng, close=False)
+    real_copy = sessions.compact._copy_dataset
+
+    def copy_and_spoil(ds, group, name):
+        real_copy(ds, group, name)
+        if name == "trials/re":
+            group[name][1] = 0.25  # one value of the copy differs, silently
+
+    monkeypatch.setattr(sessions.compact, "_copy_dataset", copy_and_spoil)
+    with caplog.at_level(logging.WARNING):
+        w.close("completed")
+    assert "does not read back equal to the original (trials/re)" in caplog.text
+    d = read_session(path)
+    np.testing.assert_array_equal(d.tables["trials"]["re"], [0.1, 0.2, 0.3])
+    np.testing.assert_array_equal(d.tables["stream"]["q"], q.astype("f4"))
+    assert d.attrs["status"] == "completed" and not list(tmp_path.glob(".*compacting"))
+
+
+def test_a_disk_too_full_for_the_copy_keeps_the_complete_file(tmp_path, monkeypatch, caplog):
+    """On a real full disk (a tmpfs), compaction fails and the closed file stays as it was."""
+    monkeypatch.setattr(sessions.session_file, "RESERVE_BYTES", 2**16)  # the reserve, to scale
+    rng = np.random.default_rng(3)
+    with small_disk(tmp_path / "disk", 4) as disk:
+        path = disk / "s.h5"
+        w, q = write_session(path, rng, close=False)
+        free = shutil.disk_usage(disk).free
+        (disk / "filler").write_bytes(b"\0" * (free - 100_000))  # another program fills the disk
+        with caplog.at_level(logging.WARNING):
+            w.close("completed")
+        assert "left uncompressed" in caplog.text and "too little free space" in caplog.text
+        d = read_session(path)
+        assert d.attrs["status"] == "completed" and d.problems == []
+        np.testing.assert_array_equal(d.tables["stream"]["q"], q.astype("f4"))
+        # and without the check of the free space, the copy itself fails and is not used
+        with pytest.raises(OSError, match="No space left"):
+            sessions.compact.compact(path, LIBVER)
+        d = read_session(path)
+        np.testing.assert_array_equal(d.tables["stream"]["q"], q.astype("f4"))
+        assert not list(disk.glob(".*compacting"))

@@ -15,9 +15,10 @@ import time
 import numpy as np
 import pytest
 
+from core.errors import SessionFileError
 from core.game import reach_error
 from sessions.session_file import read_session
-from tests.conftest import trials_written
+from tests.conftest import small_disk, trials_written
 
 ARGS = ["--trials", "120", "--blocks", "2", "--seed", "3", "--quiet", "--force"]
 N_KILLS = 10
@@ -125,7 +126,10 @@ def test_sigint_at_random_moments_aborts_cleanly(tmp_path, full_run):
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=60)
         waits.append(time.monotonic() - t)
-        d = read_session(path)
+        try:
+            d = read_session(path)
+        except SessionFileError as exc:  # say what the run printed: the file alone cannot
+            pytest.fail(f"{exc}\nexit code {proc.returncode}; stderr:\n{err}")
         n = d.rows("trials")
         held.append(n)
         aborted.append(proc.returncode == 130)
@@ -183,24 +187,9 @@ def test_sigint_inside_a_flush_writes_no_row_twice(tmp_path, nth):
     assert len(lengths) == 1  # the flush the signal landed in was completed, not cut
 
 
-def _can_mount_tmpfs():
-    if os.geteuid() != 0 or not shutil.which("mount"):
-        return "not root, or no mount command"
-    return None
-
-
 @pytest.mark.slow
 def test_a_full_disk_stops_the_session_cleanly(tmp_path):
-    why = _can_mount_tmpfs()
-    if why:
-        pytest.skip(f"LOUD SKIP: the full-disk test mounts a 40 MiB tmpfs and cannot here ({why})")
-    disk = tmp_path / "disk"
-    disk.mkdir()
-    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=40m", "tmpfs", str(disk)],
-                             capture_output=True, text=True)
-    if mounted.returncode:
-        pytest.skip(f"LOUD SKIP: mounting a tmpfs failed ({mounted.stderr.strip()})")
-    try:
+    with small_disk(tmp_path / "disk", 40) as disk:
         # too little space for a whole session: refused before any file exists
         proc = subprocess.run([sys.executable, "-m", "console.cli", "simulate", "--trials", "960",
                                "--blocks", "8", "--out", str(disk / "big.h5"), "--quiet"],
@@ -235,8 +224,6 @@ def test_a_full_disk_stops_the_session_cleanly(tmp_path):
         resumed = read_session(out)
         assert resumed.rows("trials") == 120 and resumed.attrs["status"] == "completed"
         print(f"\nfull disk: stopped after {n} of 120 trials, all kept; resumed to 120 elsewhere")
-    finally:
-        subprocess.run(["umount", str(disk)], capture_output=True)
 
 
 def _ends_with_a_clear_line(cmd, timeout=30):
