@@ -74,18 +74,22 @@ def fig_snmpc(quick: bool) -> dict:
 
 
 def fig_filter(quick: bool, n: int, one_core: bool) -> dict:
-    """One core: this thread's CPU time (a shared machine does not inflate it); both cores: wall."""
+    """One core: the serial kernel, this thread's CPU time (a shared machine does not inflate
+    it); both cores: the parallel kernel on numba's threads, wall time."""
     from benchmarks.bench_filter import time_numba
+    from core.filter.kernels import parallel_kernels_safe
 
     samples = 600 if quick else 3000
-    time_numba(100, 50)  # compile / load the cache outside the timing
+    parallel = not one_core and parallel_kernels_safe()
+    time_numba(100, 50, parallel=parallel)  # compile / load the cache outside the timing
     cpu = time_numba(n, samples, clock=time.thread_time)
-    wall = time_numba(n, samples)
+    wall = time_numba(n, samples, parallel=parallel)
     rate = cpu if one_core else wall
+    kernel = "serial kernel, thread CPU time" if one_core else (
+        "parallel kernel, wall time" if parallel else "serial kernel (no tbb/omp here), wall time")
     return {f"filter_n{n}_x": {"value": rate / 100.0, "samples_per_s": rate, "wall_x": wall / 100.0,
                                "cpu_x": cpu / 100.0,
-                               "how": f"best of 3 runs of {samples} samples, N = {n}, "
-                                      + ("thread CPU time" if one_core else "wall time")}}
+                               "how": f"best of 3 runs of {samples} samples, N = {n}, {kernel}"}}
 
 
 def fig_simulate(quick: bool) -> dict:

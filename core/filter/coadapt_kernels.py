@@ -29,11 +29,12 @@ discount ``delta`` and ``h^2 = 1 - a^2``, which keeps the cloud's mean and covar
 refreshing its values (:func:`liu_west_move`). W_hat is dynamic and keeps the fixed filter's
 roughening and per-trial drift.
 
-Randomness: sample k of a trial draws from :mod:`core.random` seeded with
-:func:`core.filter.kernels.sample_seed` ``(seed, k)``, in this order: at sample 0 the trial's
-drift of W_hat (N x 8); per model step the perceptual noise of d (N x 4); the re-seed draws
-when the cloud degenerated (N x 8); when resampling the uniform, the roughening draws (N x 8)
-and the Liu-West draws (N x 6).
+Randomness: the fixed filter's streams (:mod:`core.filter.kernels`): at sample k, block b of
+:data:`~core.filter.kernels.BLOCK` particles draws from the stream seeded
+``sample_seed(sample_seed(seed, k), b)`` the trial's drift of W_hat at sample 0 (8 per
+particle) and per model step the perceptual noise of d (4 per particle); the sample's own
+stream ``sample_seed(seed, k)`` gives the re-seed draws when the cloud degenerated (N x 8),
+and when resampling the uniform, the roughening draws (N x 8) and the Liu-West draws (N x 6).
 """
 from __future__ import annotations
 
@@ -42,7 +43,7 @@ import math
 import numpy as np
 from numba import njit
 
-from core.filter.kernels import ess_of, normalized_weights, resample_cloud, sample_seed, weighted_w_stats
+from core.filter.kernels import BLOCK, ess_of, normalized_weights, resample_cloud, sample_seed, weighted_w_stats
 from core.model import A, DT, ETA, MU, SIGMA_U, synergy_step
 from core.random import normal, seed_state
 
@@ -230,6 +231,7 @@ def coadapt_trial(fixed, W, D, sigma_rad, nu, z_obs, x_obs, steps, target, w_hat
     zero4 = np.zeros(4)
     nu_q = np.empty(4)
     state = np.empty(4, dtype=np.uint64)
+    rng = np.empty(4, dtype=np.uint64)
     n_res = 0
     n_rec = 0
     n_miss = 0
@@ -241,36 +243,41 @@ def coadapt_trial(fixed, W, D, sigma_rad, nu, z_obs, x_obs, steps, target, w_hat
         for j in range(4):
             g_bar[j] = mean8[j] * mean8[j] + mean8[4 + j] * mean8[4 + j]
     for k in range(T):
-        seed_state(sample_seed(seed, k), state)
-        if k == 0:
-            for i in range(n):
-                for j in range(4):
-                    z[i, j] = z_obs[0, j] if np.isfinite(z_obs[0, j]) else 0.0
-                    pzz[i, j] = var_obs[j]
-                for a in range(8):
-                    w_hat[i, a // 4, a % 4] += trial_drift * normal(state)
+        sample = sample_seed(seed, k)
+        seed_state(sample, state)  # the sample's own stream: re-seeding and resampling
         kk = k - 1 if k > 0 else 0
-        for _ in range(steps[k]):
-            for i in range(n):
-                p = pe[i]
-                x_tmp[0] = x_obs[kk, 0]  # synergy_step advances its cursor argument
-                x_tmp[1] = x_obs[kk, 1]
-                for j in range(4):
-                    nu_q[j] = sq_d[j] * normal(state)
-                for j in range(4):
-                    z[i, j] += dt * s[i, j]
-                for j in range(4):
-                    dec = 1.0 - dt * p[ETA] * (p[MU] + D[j] * g_bar[j])
-                    if not (dec >= 0.0):
-                        dec = 0.0
-                    dec = min(dec, 1.0)
-                    # P <- F P F^T + Q with F = [[1, dt], [0, dec]]
-                    a_zz = pzz[i, j] + 2.0 * dt * pzs[i, j] + dt * dt * pss[i, j]
-                    a_zs = dec * (pzs[i, j] + dt * pss[i, j])
-                    pss[i, j] = dec * dec * pss[i, j] + p[SIGMA_U] * p[SIGMA_U] * dt * D[j]
-                    pzz[i, j] = a_zz
-                    pzs[i, j] = a_zs
-                synergy_step(p, W, D, x_tmp, w_hat[i], d[i], s[i], target, zero4, nu_q)
+        for b in range((n + BLOCK - 1) // BLOCK):
+            seed_state(sample_seed(sample, b), rng)  # the block's stream, as in the fixed filter
+            lo = b * BLOCK
+            hi = min(n, lo + BLOCK)
+            if k == 0:
+                for i in range(lo, hi):
+                    for j in range(4):
+                        z[i, j] = z_obs[0, j] if np.isfinite(z_obs[0, j]) else 0.0
+                        pzz[i, j] = var_obs[j]
+                    for a in range(8):
+                        w_hat[i, a // 4, a % 4] += trial_drift * normal(rng)
+            for _ in range(steps[k]):
+                for i in range(lo, hi):
+                    p = pe[i]
+                    x_tmp[0] = x_obs[kk, 0]  # synergy_step advances its cursor argument
+                    x_tmp[1] = x_obs[kk, 1]
+                    for j in range(4):
+                        nu_q[j] = sq_d[j] * normal(rng)
+                    for j in range(4):
+                        z[i, j] += dt * s[i, j]
+                    for j in range(4):
+                        dec = 1.0 - dt * p[ETA] * (p[MU] + D[j] * g_bar[j])
+                        if not (dec >= 0.0):
+                            dec = 0.0
+                        dec = min(dec, 1.0)
+                        # P <- F P F^T + Q with F = [[1, dt], [0, dec]]
+                        a_zz = pzz[i, j] + 2.0 * dt * pzs[i, j] + dt * dt * pss[i, j]
+                        a_zs = dec * (pzs[i, j] + dt * pss[i, j])
+                        pss[i, j] = dec * dec * pss[i, j] + p[SIGMA_U] * p[SIGMA_U] * dt * D[j]
+                        pzz[i, j] = a_zz
+                        pzs[i, j] = a_zs
+                    synergy_step(p, W, D, x_tmp, w_hat[i], d[i], s[i], target, zero4, nu_q)
         if k == 0:
             continue
         y = z_obs[k]

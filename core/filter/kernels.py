@@ -10,20 +10,33 @@ the participant.
 Observation: ``z_obs = Phi q_glove`` with independent glove noise of SD ``sigma_rad`` per joint,
 so ``z_obs ~ N(z, sigma_rad^2 diag(D))`` (the rows of Phi are orthogonal).
 
-Randomness: the draws of sample k of a trial come from :mod:`core.random` seeded with
-:func:`sample_seed` ``(seed, k)``, in this fixed order: at sample 0 only the trial's drift of
-W_hat (N x 8); per model step the perceptual noise of d (N x 4); the re-seed draws when the cloud
-degenerated (N x 8); the resampling uniform and the roughening draws (N x 8) when resampling.
-:func:`sample_noise` returns exactly these draws, so the NumPy oracle in the tests runs on the
-same noise, and a trial repeats for a seed whichever thread runs it.
+Randomness: particles are taken in blocks of :data:`BLOCK` (the last one may be shorter); the
+draws of block b at sample k of a trial come from :mod:`core.random` seeded with
+``sample_seed(sample_seed(seed, k), b)``, in this fixed order: at sample 0 the trial's drift of
+its particles' W_hat (n_b x 8), then per model step the perceptual noise of their d (n_b x 4).
+The draws that concern the whole cloud come from the sample's own stream, seeded with
+:func:`sample_seed` ``(seed, k)``: the re-seed draws when the cloud degenerated (N x 8), or the
+resampling uniform and the roughening draws (N x 8) when resampling. :func:`sample_noise`
+returns exactly these draws, so the NumPy oracle in the tests runs on the same noise. Blocks,
+not threads, own the streams, and sums over particles are added per block, then over blocks in
+block order: a trial repeats bit for bit for a seed on one thread or many
+(:data:`filter_trial_parallel`).
 """
 from __future__ import annotations
 
+import threading
+
+import numba
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from core.random import fill_normal, normal, seed_state, uniform
 from core.model import A, DT, ETA, GAMMA, K_P, MU, SIGMA_Q, SIGMA_U
+
+#: Particles per noise stream and per partial sum (module docstring): a block is the unit of
+#: work of one thread; 256 particles take about 25 us per model step, far above the cost of
+#: handing a block to a thread.
+BLOCK = 256
 
 
 @njit(cache=True, nogil=True)
@@ -43,13 +56,19 @@ def sample_noise(seed, k, n, n_steps, degenerate, resample):
     ``drift`` is drawn only at k = 0, ``reseed`` only when ``degenerate``, ``u`` and ``rough``
     only when ``resample`` (otherwise zeros / NaN).
     """
+    sample = sample_seed(seed, k)
     state = np.empty(4, dtype=np.uint64)
-    seed_state(sample_seed(seed, k), state)
     drift = np.zeros((n, 8))
-    if k == 0:
-        fill_normal(state, drift)
     process = np.empty((n_steps, n, 4))
-    fill_normal(state, process)
+    for b in range((n + BLOCK - 1) // BLOCK):
+        seed_state(sample_seed(sample, b), state)
+        lo = b * BLOCK
+        hi = min(n, lo + BLOCK)
+        if k == 0:
+            fill_normal(state, drift[lo:hi])
+        for t in range(n_steps):
+            fill_normal(state, process[t, lo:hi])
+    seed_state(sample, state)
     reseed = np.zeros((n, 8))
     if degenerate:
         fill_normal(state, reseed)
@@ -214,196 +233,275 @@ def _finite4(y):
     return np.isfinite(y[0]) and np.isfinite(y[1]) and np.isfinite(y[2]) and np.isfinite(y[3])
 
 
-@njit(cache=True, nogil=True)
-def filter_trial(p, W, D, sigma_rad, z_obs, x_obs, steps, target, w_hat, logw, s, d, z,
-                 seed, trial_drift, resample_below, rough_h, rough_floor, reseed_std, fallback_mean):
-    """Run the filter over one trial's samples, in place on the cloud ``w_hat`` (N x 2 x 4)
-    and ``logw`` (N); ``s``, ``d``, ``z`` (N x 4) are work arrays, reset here (a trial starts
-    with s = d = 0, the authors' convention, and z at the first observation). At the trial's
-    start every W_hat entry takes a random step ``N(0, trial_drift^2)`` (artificial dynamics
-    for learning the filter does not see and for model error).
+def _make_filter_trial(loop):
+    """The trial kernel with its loops over particle blocks run by ``loop``: ``range`` (one
+    thread) or ``numba.prange`` (both cores). The function is the same either way and so are its
+    results, bit for bit, whatever the number of threads: every block has its own noise stream
+    and the sums over particles are added block by block in block order."""
 
-    Marginalised (Rao-Blackwellised) particle filter: W_hat and d are sampled; the synergy
-    position z and command s, linear-Gaussian given them, are a Kalman filter per particle.
-    ``z`` and ``s`` hold each particle's Kalman means; the covariance, one 2 x 2 block
-    (z_j, s_j) per synergy, is shared by all particles because it is propagated with the
-    diagonal decay ``1 - dt eta (mu + D_j G_jj)`` of the command law, G = W_bar^T W_bar for the
-    cloud's mean W_bar at the trial start, clipped to [0, 1] (cross-synergy coupling is left out
-    of the covariance, not out of the means).
+    def filter_trial(p, W, D, sigma_rad, z_obs, x_obs, steps, target, w_hat, logw, s, d, z,
+                     seed, trial_drift, resample_below, rough_h, rough_floor, reseed_std, fallback_mean):
+        """Run the filter over one trial's samples, in place on the cloud ``w_hat`` (N x 2 x 4)
+        and ``logw`` (N); ``s``, ``d``, ``z`` (N x 4) are work arrays, reset here (a trial
+        starts with s = d = 0, the authors' convention, and z at the first observation). At the
+        trial's start every W_hat entry takes a random step ``N(0, trial_drift^2)`` (artificial
+        dynamics for learning the filter does not see and for model error).
 
-    Sample k: ``steps[k]`` Euler-Maruyama steps of :func:`core.model.synergy_step` (noise-free
-    command, perceptual noise on d), the command law seeing the cursor ``x_obs[k - 1]`` (the one
-    shown; ``x_obs[0]`` for k = 0), written out in the particle loop with the parameters hoisted
-    and the unused cursor update left out (the same operations in the same order, so the same
-    bits; tests/core/test_filter_numpy.py checks the kernel against an independent NumPy
-    version of the filter); then observation ``z_obs[k] ~ N(z, sigma_rad^2 D)``
-    (observation 0 only places the cloud) weights each particle by its Kalman predictive density
-    and updates its means. A non-finite observation is skipped (counted as missing).
+        Marginalised (Rao-Blackwellised) particle filter: W_hat and d are sampled; the synergy
+        position z and command s, linear-Gaussian given them, are a Kalman filter per particle.
+        ``z`` and ``s`` hold each particle's Kalman means; the covariance, one 2 x 2 block
+        (z_j, s_j) per synergy, is shared by all particles because it is propagated with the
+        diagonal decay ``1 - dt eta (mu + D_j G_jj)`` of the command law, G = W_bar^T W_bar for
+        the cloud's mean W_bar at the trial start, clipped to [0, 1] (cross-synergy coupling is
+        left out of the covariance, not out of the means).
 
-    If no weight stays finite, the observation is not used and the cloud is re-seeded around
-    the last estimate (``N(mean, reseed_std^2)`` per W_hat entry; around ``fallback_mean`` (8)
-    if that mean is not finite; non-finite z set to the observation, s and d to 0). If the
-    re-seeded cloud degenerates again at the next observation, it restarts from
-    ``fallback_mean`` with z at the observation and s = d = 0. When the ESS falls below
-    ``resample_below`` (a count) the cloud is resampled systematically and W_hat roughened by
-    ``N(0, (rough_h * max(sd, rough_floor))^2)`` per entry, sd being the entry's weighted SD.
+        Sample k: ``steps[k]`` Euler-Maruyama steps of :func:`core.model.synergy_step`
+        (noise-free command, perceptual noise on d), the command law seeing the cursor
+        ``x_obs[k - 1]`` (the one shown; ``x_obs[0]`` for k = 0), written out in the particle
+        loop with the parameters hoisted and the unused cursor update left out (the same
+        operations in the same order, so the same bits; tests/core/test_filter_numpy.py checks
+        the kernel against an independent NumPy version of the filter); then observation
+        ``z_obs[k] ~ N(z, sigma_rad^2 D)`` (observation 0 only places the cloud) weights each
+        particle by its Kalman predictive density and updates its means. A non-finite
+        observation is skipped (counted as missing). Particles are handled in blocks of
+        :data:`BLOCK` (module docstring), in parallel in the kernel built with ``prange``.
 
-    Returns ``(n_resampled, n_recovered, n_missing, min_ess)``.
-    """
-    n = w_hat.shape[0]
-    T = z_obs.shape[0]
-    dt = p[DT]
-    sq_dt = np.sqrt(dt)
-    sq_d = np.sqrt(D)
-    var_obs = np.empty(4)
-    q_s = np.empty(4)  # command noise variance per step
-    decay = np.empty(4)
-    weights = np.empty(n)
-    normalized_weights(logw, weights)
-    mean = np.empty(8)
-    std = np.empty(8)
-    weighted_w_stats(w_hat, weights, mean, std)
-    for j in range(4):
-        var_obs[j] = sigma_rad * sigma_rad * D[j]
-        q_s[j] = p[SIGMA_U] * p[SIGMA_U] * dt * D[j]
-        g_jj = mean[j] * mean[j] + mean[4 + j] * mean[4 + j]
-        decay[j] = 1.0 - dt * p[ETA] * (p[MU] + D[j] * g_jj)
-        if not (decay[j] >= 0.0):  # also NaN: a cloud the Euler step cannot integrate
-            decay[j] = 0.0
-        decay[j] = min(decay[j], 1.0)
-    pzz = np.empty(4)
-    pzs = np.empty(4)
-    pss = np.empty(4)
-    gain_z = np.empty(4)
-    gain_s = np.empty(4)
-    inv_s = np.empty(4)
-    k_p = p[K_P]
-    minus_eta = -p[ETA]
-    mu = p[MU]
-    minus_a = -p[A]
-    minus_dt_gamma = -dt * p[GAMMA]
-    c_q = p[SIGMA_Q] * sq_dt
-    c_u0 = p[SIGMA_U] * sq_dt * 0.0  # the command noise term of synergy_step, with zero noise
-    nu_q = np.empty(4)
-    ll = np.empty(n)
-    idx = np.empty(n, dtype=np.int64)
-    w_new = np.empty_like(w_hat)
-    s_new = np.empty_like(s)
-    d_new = np.empty_like(d)
-    z_new = np.empty_like(z)
-    state = np.empty(4, dtype=np.uint64)
-    n_res = 0
-    n_rec = 0
-    n_miss = 0
-    min_ess = np.inf
-    just_reseeded = False
-    for k in range(T):
-        seed_state(sample_seed(seed, k), state)
-        if k == 0:
-            for j in range(4):
-                pzz[j] = var_obs[j]
-                pzs[j] = 0.0
-                pss[j] = 0.0
-            for i in range(n):
-                for j in range(4):
-                    s[i, j] = 0.0
-                    d[i, j] = 0.0
-                    z[i, j] = z_obs[0, j]
-                for a in range(8):
-                    w_hat[i, a // 4, a % 4] += trial_drift * normal(state)
-        kk = k - 1 if k > 0 else 0
-        # the cursor error the command law sees (the cursor is an input, not a state)
-        e0 = target[0] - x_obs[kk, 0]
-        e1 = target[1] - x_obs[kk, 1]
-        for _ in range(steps[k]):
-            for i in range(n):
-                for j in range(4):
-                    nu_q[j] = sq_d[j] * normal(state)
-                for j in range(4):
-                    z[i, j] += dt * s[i, j]
-                # core.model.synergy_step without command noise and without the cursor update,
-                # written out with its constants hoisted: the same operations in the same order
-                v0 = 0.0
-                v1 = 0.0
-                wd0 = 0.0
-                wd1 = 0.0
-                for j in range(4):
-                    v0 += w_hat[i, 0, j] * s[i, j]
-                    v1 += w_hat[i, 1, j] * s[i, j]
-                    wd0 += (w_hat[i, 0, j] - W[0, j]) * d[i, j]
-                    wd1 += (w_hat[i, 1, j] - W[1, j]) * d[i, j]
-                g0 = v0 - k_p * e0
-                g1 = v1 - k_p * e1
-                for j in range(4):
-                    ds = minus_eta * (D[j] * (w_hat[i, 0, j] * g0 + w_hat[i, 1, j] * g1) + mu * s[i, j])
-                    dj = d[i, j]
-                    d[i, j] += dt * (minus_a * dj + s[i, j]) + c_q * nu_q[j]
-                    s[i, j] += dt * ds + c_u0
-                    w_hat[i, 0, j] += minus_dt_gamma * wd0 * dj
-                    w_hat[i, 1, j] += minus_dt_gamma * wd1 * dj
-            for j in range(4):
-                # P <- F P F^T + Q with F = [[1, dt], [0, decay]]
-                a_zz = pzz[j] + 2.0 * dt * pzs[j] + dt * dt * pss[j]
-                a_zs = decay[j] * (pzs[j] + dt * pss[j])
-                pss[j] = decay[j] * decay[j] * pss[j] + q_s[j]
-                pzz[j] = a_zz
-                pzs[j] = a_zs
-        if k == 0:
-            continue
-        if not _finite4(z_obs[k]):
-            n_miss += 1
-            continue
+        If no weight stays finite, the observation is not used and the cloud is re-seeded
+        around the last estimate (``N(mean, reseed_std^2)`` per W_hat entry; around
+        ``fallback_mean`` (8) if that mean is not finite; non-finite z set to the observation,
+        s and d to 0). If the re-seeded cloud degenerates again at the next observation, it
+        restarts from ``fallback_mean`` with z at the observation and s = d = 0. When the ESS
+        falls below ``resample_below`` (a count) the cloud is resampled systematically and
+        W_hat roughened by ``N(0, (rough_h * max(sd, rough_floor))^2)`` per entry, sd being the
+        entry's weighted SD.
+
+        Returns ``(n_resampled, n_recovered, n_missing, min_ess)``.
+        """
+        n = w_hat.shape[0]
+        T = z_obs.shape[0]
+        n_blocks = (n + BLOCK - 1) // BLOCK
+        dt = p[DT]
+        sq_dt = np.sqrt(dt)
+        sq_d = np.sqrt(D)
+        var_obs = np.empty(4)
+        q_s = np.empty(4)  # command noise variance per step
+        decay = np.empty(4)
+        weights = np.empty(n)
+        normalized_weights(logw, weights)
+        mean = np.empty(8)
+        std = np.empty(8)
+        weighted_w_stats(w_hat, weights, mean, std)
         for j in range(4):
-            s_j = pzz[j] + var_obs[j]
-            inv_s[j] = 1.0 / s_j
-            gain_z[j] = pzz[j] / s_j
-            gain_s[j] = pzs[j] / s_j
-        best = -np.inf
-        for i in range(n):
-            acc = 0.0
-            for j in range(4):
-                r = z_obs[k, j] - z[i, j]
-                acc += r * r * inv_s[j]
-            v = logw[i] - 0.5 * acc
-            ll[i] = v
-            if v > best:
-                best = v
-        if not np.isfinite(best):
-            # degenerate: every weight is zero or NaN; the observation is not used
-            n_rec += 1
-            _reseed(w_hat, s, d, z, logw, z_obs[k], weights, mean, std, fallback_mean, reseed_std,
-                    state, just_reseeded)
-            just_reseeded = True
-            continue
+            var_obs[j] = sigma_rad * sigma_rad * D[j]
+            q_s[j] = p[SIGMA_U] * p[SIGMA_U] * dt * D[j]
+            g_jj = mean[j] * mean[j] + mean[4 + j] * mean[4 + j]
+            decay[j] = 1.0 - dt * p[ETA] * (p[MU] + D[j] * g_jj)
+            if not (decay[j] >= 0.0):  # also NaN: a cloud the Euler step cannot integrate
+                decay[j] = 0.0
+            decay[j] = min(decay[j], 1.0)
+        pzz = np.empty(4)
+        pzs = np.empty(4)
+        pss = np.empty(4)
+        gain_z = np.zeros(4)
+        gain_s = np.zeros(4)
+        inv_s = np.zeros(4)
+        k_p = p[K_P]
+        minus_eta = -p[ETA]
+        mu = p[MU]
+        minus_a = -p[A]
+        minus_dt_gamma = -dt * p[GAMMA]
+        c_q = p[SIGMA_Q] * sq_dt
+        c_u0 = p[SIGMA_U] * sq_dt * 0.0  # the command noise term of synergy_step, with zero noise
+        ll = np.empty(n)
+        idx = np.empty(n, dtype=np.int64)
+        w_new = np.empty_like(w_hat)
+        s_new = np.empty_like(s)
+        d_new = np.empty_like(d)
+        z_new = np.empty_like(z)
+        state = np.empty(4, dtype=np.uint64)
+        block_states = np.empty((n_blocks, 4), dtype=np.uint64)
+        block_noise = np.empty((n_blocks, 4))
+        block_best = np.empty(n_blocks)
+        block_s1 = np.empty(n_blocks)
+        block_s2 = np.empty(n_blocks)
+        n_res = 0
+        n_rec = 0
+        n_miss = 0
+        min_ess = np.inf
         just_reseeded = False
-        # the ESS of the new weights in the same pass (as ess_of: their largest log weight is 0)
-        s1 = 0.0
-        s2 = 0.0
-        for i in range(n):
-            lw = ll[i] - best
-            logw[i] = lw
-            wi = np.exp(lw)
-            s1 += wi
-            s2 += wi * wi
+        for k in range(T):
+            sample = sample_seed(seed, k)
+            seed_state(sample, state)  # the sample's own stream: re-seeding and resampling
+            n_steps = steps[k]
+            if k == 0:
+                for j in range(4):
+                    pzz[j] = var_obs[j]
+                    pzs[j] = 0.0
+                    pss[j] = 0.0
+            for _ in range(n_steps):
+                for j in range(4):
+                    # P <- F P F^T + Q with F = [[1, dt], [0, decay]]
+                    a_zz = pzz[j] + 2.0 * dt * pzs[j] + dt * dt * pss[j]
+                    a_zs = decay[j] * (pzs[j] + dt * pss[j])
+                    pss[j] = decay[j] * decay[j] * pss[j] + q_s[j]
+                    pzz[j] = a_zz
+                    pzs[j] = a_zs
+            observed = k > 0 and _finite4(z_obs[k])
+            if observed:
+                for j in range(4):
+                    s_j = pzz[j] + var_obs[j]
+                    inv_s[j] = 1.0 / s_j
+                    gain_z[j] = pzz[j] / s_j
+                    gain_s[j] = pzs[j] / s_j
+            kk = k - 1 if k > 0 else 0
+            # the cursor error the command law sees (the cursor is an input, not a state)
+            e0 = target[0] - x_obs[kk, 0]
+            e1 = target[1] - x_obs[kk, 1]
+            for b in loop(n_blocks):
+                rng = block_states[b]  # views of arrays made outside: nothing allocated in a
+                nu_q = block_noise[b]  # parallel loop (numba would hoist it and share it)
+                seed_state(sample_seed(sample, b), rng)
+                lo = b * BLOCK
+                hi = min(n, lo + BLOCK)
+                if k == 0:
+                    for i in range(lo, hi):
+                        for j in range(4):
+                            s[i, j] = 0.0
+                            d[i, j] = 0.0
+                            z[i, j] = z_obs[0, j]
+                        for a in range(8):
+                            w_hat[i, a // 4, a % 4] += trial_drift * normal(rng)
+                for _ in range(n_steps):
+                    for i in range(lo, hi):
+                        for j in range(4):
+                            nu_q[j] = sq_d[j] * normal(rng)
+                        for j in range(4):
+                            z[i, j] += dt * s[i, j]
+                        # core.model.synergy_step without command noise and without the cursor
+                        # update, written out with its constants hoisted: the same operations
+                        # in the same order
+                        v0 = 0.0
+                        v1 = 0.0
+                        wd0 = 0.0
+                        wd1 = 0.0
+                        for j in range(4):
+                            v0 += w_hat[i, 0, j] * s[i, j]
+                            v1 += w_hat[i, 1, j] * s[i, j]
+                            wd0 += (w_hat[i, 0, j] - W[0, j]) * d[i, j]
+                            wd1 += (w_hat[i, 1, j] - W[1, j]) * d[i, j]
+                        g0 = v0 - k_p * e0
+                        g1 = v1 - k_p * e1
+                        for j in range(4):
+                            ds = minus_eta * (D[j] * (w_hat[i, 0, j] * g0 + w_hat[i, 1, j] * g1)
+                                              + mu * s[i, j])
+                            dj = d[i, j]
+                            d[i, j] += dt * (minus_a * dj + s[i, j]) + c_q * nu_q[j]
+                            s[i, j] += dt * ds + c_u0
+                            w_hat[i, 0, j] += minus_dt_gamma * wd0 * dj
+                            w_hat[i, 1, j] += minus_dt_gamma * wd1 * dj
+                best_b = -np.inf
+                if observed:
+                    for i in range(lo, hi):
+                        acc = 0.0
+                        for j in range(4):
+                            r = z_obs[k, j] - z[i, j]
+                            acc += r * r * inv_s[j]
+                        v = logw[i] - 0.5 * acc
+                        ll[i] = v
+                        if v > best_b:
+                            best_b = v
+                block_best[b] = best_b
+            if k == 0:
+                continue
+            if not observed:
+                n_miss += 1
+                continue
+            best = -np.inf
+            for b in range(n_blocks):
+                if block_best[b] > best:
+                    best = block_best[b]
+            if not np.isfinite(best):
+                # degenerate: every weight is zero or NaN; the observation is not used
+                n_rec += 1
+                _reseed(w_hat, s, d, z, logw, z_obs[k], weights, mean, std, fallback_mean,
+                        reseed_std, state, just_reseeded)
+                just_reseeded = True
+                continue
+            just_reseeded = False
+            # the new log weights (their largest is 0), the sums of the ESS and the Kalman means
+            for b in loop(n_blocks):
+                lo = b * BLOCK
+                hi = min(n, lo + BLOCK)
+                s1_b = 0.0
+                s2_b = 0.0
+                for i in range(lo, hi):
+                    lw = ll[i] - best
+                    logw[i] = lw
+                    wi = np.exp(lw)
+                    s1_b += wi
+                    s2_b += wi * wi
+                    for j in range(4):
+                        r = z_obs[k, j] - z[i, j]
+                        z[i, j] += gain_z[j] * r
+                        s[i, j] += gain_s[j] * r
+                block_s1[b] = s1_b
+                block_s2[b] = s2_b
+            s1 = 0.0
+            s2 = 0.0
+            for b in range(n_blocks):
+                s1 += block_s1[b]
+                s2 += block_s2[b]
             for j in range(4):
-                r = z_obs[k, j] - z[i, j]
-                z[i, j] += gain_z[j] * r
-                s[i, j] += gain_s[j] * r
-        for j in range(4):
-            # P <- (I - K H) P
-            n_ss = pss[j] - gain_s[j] * pzs[j]
-            n_zs = (1.0 - gain_z[j]) * pzs[j]
-            pzz[j] = (1.0 - gain_z[j]) * pzz[j]
-            pzs[j] = n_zs
-            pss[j] = n_ss
-        e = s1 * s1 / s2
-        if e < min_ess:
-            min_ess = e
-        if e < resample_below:
-            n_res += 1
-            resample_cloud(w_hat, s, d, z, logw, weights, idx, w_new, s_new, d_new, z_new, mean, std,
-                      state, rough_h, rough_floor)
-    return n_res, n_rec, n_miss, min_ess
+                # P <- (I - K H) P
+                n_ss = pss[j] - gain_s[j] * pzs[j]
+                n_zs = (1.0 - gain_z[j]) * pzs[j]
+                pzz[j] = (1.0 - gain_z[j]) * pzz[j]
+                pzs[j] = n_zs
+                pss[j] = n_ss
+            e = s1 * s1 / s2
+            if e < min_ess:
+                min_ess = e
+            if e < resample_below:
+                n_res += 1
+                resample_cloud(w_hat, s, d, z, logw, weights, idx, w_new, s_new, d_new, z_new,
+                               mean, std, state, rough_h, rough_floor)
+        return n_res, n_rec, n_miss, min_ess
+
+    return filter_trial
+
+
+#: The filter on one thread, and on numba's threads (blocks of particles in parallel): the same
+#: results bit for bit. :class:`core.filter.particle.ParticleFilter` picks one by cloud size.
+filter_trial = njit(cache=True, nogil=True)(_make_filter_trial(range))
+filter_trial_parallel = njit(cache=True, nogil=True, parallel=True)(_make_filter_trial(prange))
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def _probe(x):
+    for i in prange(x.shape[0]):
+        x[i] = i
+
+
+_probe_lock = threading.Lock()
+_probe_result: list[bool] = []
+
+
+def parallel_kernels_safe() -> bool:
+    """True when parallel kernels may run in this process: numba's threading layer is one that
+    allows parallel kernels launched from several threads at once (tbb or omp). Its last
+    resort, workqueue, aborts the process when two threads do so (a study's filters, a filter
+    beside a replay); without tbb and omp the serial kernels run. The first call launches a
+    tiny kernel, which fixes numba's threading layer for the process."""
+    with _probe_lock:
+        if not _probe_result:
+            if numba.config.THREADING_LAYER == "default":
+                numba.config.THREADING_LAYER = "threadsafe"
+            try:
+                _probe(np.zeros(2))
+                _probe_result.append(numba.threading_layer() in ("tbb", "omp"))
+            except (ValueError, ImportError, RuntimeError):  # "No threading layer could be loaded"
+                _probe_result.append(False)
+        return _probe_result[0]
 
 
 @njit(cache=True, nogil=True)

@@ -28,9 +28,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from core.errors import EstimatorError
-from core.filter.kernels import fme_cloud, filter_trial, normalized_weights, ess_of
+from core.filter.kernels import (ess_of, filter_trial, filter_trial_parallel, fme_cloud, normalized_weights,
+                                 parallel_kernels_safe)
 from core.model import HMLParams
 
+
+#: Clouds of at least this many particles are filtered on numba's threads (both cores), where
+#: that is safe (:func:`core.filter.kernels.parallel_kernels_safe`); the results are the same
+#: bits either way. Below it a thread's share is too small to pay for handing it over.
+PARALLEL_FROM = 4096
 
 #: The initial clouds a filter can start from (FilterSettings.prior).
 PRIORS = ("rotation", "preset")
@@ -222,6 +228,7 @@ class ParticleFilter:
         self._s = np.zeros((n, 4))
         self._d = np.zeros((n, 4))
         self._z = np.zeros((n, 4))
+        self._parallel = n >= PARALLEL_FROM and parallel_kernels_safe()
         self.trials_done = 0  #: index of the next trial the filter expects
         self._last = self._summarise(-1, self._w_hat, self._logw, (n, 0, 0, 0, np.inf))
 
@@ -247,7 +254,8 @@ class ParticleFilter:
             w_hat = self._w_hat.copy()
             logw = self._logw.copy()
         st = self.settings
-        stats = filter_trial(self._p, self.W, self.D, st.sigma_rad, z_obs, x, steps,
+        kernel = filter_trial_parallel if self._parallel else filter_trial
+        stats = kernel(self._p, self.W, self.D, st.sigma_rad, z_obs, x, steps,
                              np.asarray(target, dtype=float), w_hat, logw, self._s, self._d, self._z,
                              np.uint64(trial_seed(self.seed, trial)), st.trial_drift, st.resample_below * st.n_particles,
                              st.roughening, st.roughening_floor, st.reseed_std, self.w_hat0.reshape(8))

@@ -128,26 +128,35 @@ def test_without_spread_and_with_a_gaussian_likelihood_it_is_the_fixed_filter(se
 
 def test_coadaptation_tracks_a_participant_the_fixed_filter_gets_wrong(session):
     """The participant learns ten times faster than the filters' model says (gamma 0.5, not
-    0.05): the fixed filter lags behind the learning, the co-adapted one learns gamma."""
+    0.05): the fixed filter lags behind the learning, the co-adapted one learns gamma.
+
+    Judged on the median of five seeds: one run's error is a random number (over 20 seeds the
+    co-adapted RMSE ranges 0.03 to 0.17, median 0.05; the fixed filter's 0.16 to 0.19), and
+    about one seed in ten does not find gamma within these 40 trials."""
     phi, W, C, data, truth = session
     slow = dataclasses.replace(PARAMS, gamma=0.05)
     prior = ParamPrior(tuple(np.log(slow.as_array()[:6])), (1.5, 0, 0, 0, 0, 0))
-    fixed = ParticleFilter(slow, W_HAT0, phi, W, C, FilterSettings(n_particles=300), seed=5)
-    fixed = [fixed.update(k, *data[k]) for k in range(len(data))]
-    f = CoadaptiveFilter(slow, W_HAT0, phi, W, C, prior, FilterSettings(n_particles=300), seed=5)
-    co = [f.update(k, *data[k]) for k in range(len(data))]
-    rmse = {name: np.sqrt(np.mean((np.array([e.fme_mean for e in ests]) - truth) ** 2))
-            for name, ests in (("fixed", fixed), ("co", co))}
-    assert truth[0] - truth[-1] > 0.2, "the learner must learn for the test to mean something"
-    assert rmse["co"] < 0.05 and rmse["co"] < 0.5 * rmse["fixed"], rmse
-    last = co[-1]
     g = PARAM_NAMES.index("gamma")
-    assert last.params_mean.shape == (6,)
-    tol = 1e-12 * last.params_mean
-    assert np.all(last.params_lo <= last.params_mean + tol) and np.all(last.params_mean <= last.params_hi + tol)
+    assert truth[0] - truth[-1] > 0.2, "the learner must learn for the test to mean something"
+    rmse = {"fixed": [], "co": []}
+    gammas = []
+    for seed in range(1, 6):
+        fixed = ParticleFilter(slow, W_HAT0, phi, W, C, FilterSettings(n_particles=300), seed=seed)
+        fixed = [fixed.update(k, *data[k]) for k in range(len(data))]
+        f = CoadaptiveFilter(slow, W_HAT0, phi, W, C, prior, FilterSettings(n_particles=300), seed=seed)
+        co = [f.update(k, *data[k]) for k in range(len(data))]
+        for name, ests in (("fixed", fixed), ("co", co)):
+            rmse[name].append(np.sqrt(np.mean((np.array([e.fme_mean for e in ests]) - truth) ** 2)))
+        last = co[-1]
+        assert last.params_mean.shape == (6,)
+        tol = 1e-12 * last.params_mean
+        assert np.all(last.params_lo <= last.params_mean + tol) and np.all(last.params_mean <= last.params_hi + tol)
+        assert last.params_lo[g] < last.params_hi[g]
+        gammas.append(last.params_mean[g])
+    co, fixed = np.median(rmse["co"]), np.median(rmse["fixed"])
+    assert co < 0.07 and co < 0.5 * fixed, rmse
     # gamma moved from the prior's 0.05 to within a factor 1.5 of the participant's 0.5
-    assert PARAMS.gamma / 1.5 < last.params_mean[g] < 1.5 * PARAMS.gamma, last.params_mean[g]
-    assert last.params_lo[g] < last.params_hi[g]
+    assert PARAMS.gamma / 1.5 < np.median(gammas) < 1.5 * PARAMS.gamma, gammas
 
 
 def test_spikes_and_dropouts_do_not_collapse_the_cloud(session):
@@ -162,16 +171,19 @@ def test_spikes_and_dropouts_do_not_collapse_the_cloud(session):
             q[k] += 0.5 * rng.choice([-1, 1], q.shape[1])
         q[rng.integers(5, len(q) - 10):][:4] = np.nan
         dirty.append((t, q, x, target))
-    _, ref = run(session, trials=20)
-    _, robust = run(session, trials=20, data=dirty)
-    _, gauss = run(session, trials=20, data=dirty, coadapt=CoadaptSettings(outlier_dof=np.inf))
     fme = lambda ests: np.array([e.fme_mean for e in ests])  # noqa: E731
-    err_robust = np.sqrt(np.mean((fme(robust) - truth[:20]) ** 2))
-    err_gauss = np.sqrt(np.mean((fme(gauss) - truth[:20]) ** 2))
-    assert err_robust < 0.06, err_robust
-    assert np.max(np.abs(fme(robust) - fme(ref))) < 0.1
-    assert all(e.missing == 4 for e in robust)
-    assert sum(e.outliers for e in robust) >= 3 * 20 * 0.9
+    err_robust, err_gauss = [], []
+    for seed in range(1, 6):  # one run's error is a random number: the median of five is judged
+        _, ref = run(session, trials=20, seed=seed)
+        _, robust = run(session, trials=20, data=dirty, seed=seed)
+        _, gauss = run(session, trials=20, data=dirty, seed=seed, coadapt=CoadaptSettings(outlier_dof=np.inf))
+        err_robust.append(np.sqrt(np.mean((fme(robust) - truth[:20]) ** 2)))
+        err_gauss.append(np.sqrt(np.mean((fme(gauss) - truth[:20]) ** 2)))
+        assert np.max(np.abs(fme(robust) - fme(ref))) < 0.1
+        assert all(e.missing == 4 for e in robust)
+        assert sum(e.outliers for e in robust) >= 3 * 20 * 0.9
+    err_robust, err_gauss = np.median(err_robust), np.median(err_gauss)
+    assert err_robust < 0.08, err_robust  # 0.03 to 0.09 over 20 seeds, median 0.06
     assert err_gauss > 1.5 * err_robust, (err_gauss, err_robust)
 
 

@@ -308,7 +308,9 @@ def test_the_kernel_releases_the_gil(session):
 
 
 def test_every_kernel_is_compiled_nogil_and_cached():
-    """Every function the kernels module defines is a numba dispatcher with nogil and cache."""
+    """Every function the kernels module defines is a numba dispatcher with nogil and cache,
+    but for the factory the two filter kernels are built from and the check of the threading
+    layer (plain Python by design); the parallel kernel is a parallel one."""
     import inspect
 
     from numba.core.registry import CPUDispatcher
@@ -318,7 +320,10 @@ def test_every_kernel_is_compiled_nogil_and_cached():
 
     for mod in (kernels, rnd):
         for name, obj in vars(mod).items():
-            if inspect.isfunction(obj) and obj.__module__ == mod.__name__ and name != "_tables":
+            plain = ("_tables", "_make_filter_trial", "parallel_kernels_safe")
+            if inspect.isfunction(obj) and obj.__module__ == mod.__name__ and name not in plain:
                 raise AssertionError(f"{mod.__name__}.{name} is not compiled")
             if isinstance(obj, CPUDispatcher) and obj.py_func.__module__ == mod.__name__:
                 assert obj.targetoptions.get("nogil") and obj._cache.__class__.__name__ != "NullCache", name
+    assert kernels.filter_trial_parallel.targetoptions.get("parallel")
+    assert not kernels.filter_trial.targetoptions.get("parallel")

@@ -3,10 +3,12 @@ same noise draws (:func:`core.filter.kernels.sample_noise`). The oracle is also 
 baseline of benchmarks/bench_filter.py."""
 from __future__ import annotations
 
+import numba
 import numpy as np
 import pytest
 
-from core.filter.kernels import filter_trial, sample_noise
+from core.filter.kernels import (BLOCK, filter_trial, filter_trial_parallel, parallel_kernels_safe,
+                                 sample_noise)
 from core.model import HMLParams, synergy_step
 
 
@@ -183,3 +185,44 @@ def test_oracle_is_not_trivially_equal(seed):
     a = run_both(seed=seed)[0][0]
     b = run_both(seed=seed + 10)[0][0]
     assert np.max(np.abs(a - b)) > 1e-6
+
+
+def test_kernel_matches_oracle_over_several_blocks():
+    """Three noise blocks, the last one partial, with resampling."""
+    n = 2 * BLOCK + 88
+    got, stats, ref, ref_stats = run_both(n=n)
+    assert stats[0] > 5 and stats[:3] == ref_stats
+    for a, b in zip(got, ref):
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12)
+
+
+def test_parallel_kernel_gives_the_same_bits_on_one_thread_and_on_two():
+    if not parallel_kernels_safe():
+        pytest.skip("LOUD SKIP: numba has no thread-safe threading layer here (tbb or omp); "
+                    "the filter runs its serial kernel")
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("LOUD SKIP: numba sees one CPU here; two threads cannot be compared with one")
+    p, W, D, zo, xs, steps, target, _ = synthetic_trial()
+    zo = zo.copy()
+    zo[200] = 1e200  # a degenerate cloud is re-seeded as well
+    n = 3 * BLOCK + 5
+    rng = np.random.default_rng(4)
+    w0 = np.array([[0.0, 0.5, 0.0, 0.0], [0.0, 0.0, 0.4, 0.0]]) + 0.05 * rng.standard_normal((n, 2, 4))
+    tune = (0.003, 0.9 * n, 0.2, 1e-3, 0.05, np.zeros(8))
+
+    def run(kernel, threads):
+        numba.set_num_threads(threads)
+        cloud = [w0.copy(), np.zeros(n), np.zeros((n, 4)), np.zeros((n, 4)), np.zeros((n, 4))]
+        stats = kernel(p, W, D, 0.003, zo, xs, steps, target, *cloud, np.uint64(5), *tune)
+        return cloud, stats
+
+    before = numba.get_num_threads()
+    try:
+        serial, serial_stats = run(filter_trial, 1)
+        for threads in (1, 2):
+            cloud, stats = run(filter_trial_parallel, threads)
+            assert stats == serial_stats and stats[0] > 5 and stats[1] == 1
+            for a, b in zip(cloud, serial):
+                np.testing.assert_array_equal(a, b)
+    finally:
+        numba.set_num_threads(before)
