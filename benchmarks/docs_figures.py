@@ -34,7 +34,7 @@ FIGURES = {
     "replay_real_data": ("docs/replay_real_data.png: the filter on the public participant", "2 min",
                          [[PY, "benchmarks/replay_real_data.py", "--data", str(DATA),
                            "--out", "docs/replay_real_data.png"]]),
-    "study_default": ("docs/study_default.png: the paper's simulation study on default", "40 min",
+    "study_default": ("docs/study_default.png: the paper's simulation study on default", "11 min",
                       [CLI + ["study", "--horizons", "3,4,6", "--runs", "10", "--out", "{tmp}/study", "--quiet"],
                        ["cp", "{tmp}/study/fme.png", "docs/study_default.png"]]),
     "study_sweep": ("docs/study_sweep.png: gains per misalignment theta, with the oracle bound", "30 min",
