@@ -43,7 +43,8 @@ import math
 import numpy as np
 from numba import njit
 
-from core.filter.kernels import BLOCK, ess_of, normalized_weights, resample_cloud, sample_seed, weighted_w_stats
+from core.filter.kernels import (BLOCK, block_bounds, ess_of, normalized_weights, resample_cloud, sample_seed,
+                                 weighted_w_stats)
 from core.model import A, DT, ETA, MU, SIGMA_U, synergy_step
 from core.random import normal, seed_state
 
@@ -248,8 +249,7 @@ def coadapt_trial(fixed, W, D, sigma_rad, nu, z_obs, x_obs, steps, target, w_hat
         kk = k - 1 if k > 0 else 0
         for b in range((n + BLOCK - 1) // BLOCK):
             seed_state(sample_seed(sample, b), rng)  # the block's stream, as in the fixed filter
-            lo = b * BLOCK
-            hi = min(n, lo + BLOCK)
+            lo, hi = block_bounds(b, n)
             if k == 0:
                 for i in range(lo, hi):
                     for j in range(4):

@@ -233,6 +233,16 @@ def _finite4(y):
     return np.isfinite(y[0]) and np.isfinite(y[1]) and np.isfinite(y[2]) and np.isfinite(y[3])
 
 
+@njit(cache=True, nogil=True, inline="always")
+def block_bounds(b, n):
+    """First and one-past-last particle of block ``b`` of ``n`` particles, as unsigned
+    integers: numba checks every signed array index for a negative value to wrap around, which
+    LLVM cannot prove away for a loop that starts at ``b * BLOCK`` (about 8 % of the filter's
+    time); an unsigned index has no such check."""
+    lo = np.uint64(b) * np.uint64(BLOCK)
+    return lo, min(np.uint64(n), lo + np.uint64(BLOCK))
+
+
 def _make_filter_trial(loop):
     """The trial kernel with its loops over particle blocks run by ``loop``: ``range`` (one
     thread) or ``numba.prange`` (both cores). The function is the same either way and so are its
@@ -361,8 +371,7 @@ def _make_filter_trial(loop):
                 rng = block_states[b]  # views of arrays made outside: nothing allocated in a
                 nu_q = block_noise[b]  # parallel loop (numba would hoist it and share it)
                 seed_state(sample_seed(sample, b), rng)
-                lo = b * BLOCK
-                hi = min(n, lo + BLOCK)
+                lo, hi = block_bounds(b, n)
                 if k == 0:
                     for i in range(lo, hi):
                         for j in range(4):
@@ -430,8 +439,7 @@ def _make_filter_trial(loop):
             just_reseeded = False
             # the new log weights (their largest is 0), the sums of the ESS and the Kalman means
             for b in loop(n_blocks):
-                lo = b * BLOCK
-                hi = min(n, lo + BLOCK)
+                lo, hi = block_bounds(b, n)
                 s1_b = 0.0
                 s2_b = 0.0
                 for i in range(lo, hi):

@@ -33,11 +33,6 @@ from core.filter.kernels import (ess_of, filter_trial, filter_trial_parallel, fm
 from core.model import HMLParams
 
 
-#: Clouds of at least this many particles are filtered on numba's threads (both cores), where
-#: that is safe (:func:`core.filter.kernels.parallel_kernels_safe`); the results are the same
-#: bits either way. Below it a thread's share is too small to pay for handing it over.
-PARALLEL_FROM = 4096
-
 #: The initial clouds a filter can start from (FilterSettings.prior).
 PRIORS = ("rotation", "preset")
 
@@ -59,7 +54,11 @@ class FilterSettings:
     resampling as a fraction of each W_hat entry's weighted SD (dimensionless); roughening_floor:
     smallest SD the jitter is scaled from (synergy-weight units), so the cloud never collapses;
     reseed_std: SD of a re-seeded cloud around the last estimate (synergy-weight units);
-    max_gap_steps: model steps taken at most for one gap in the time stamps (100 Hz steps).
+    max_gap_steps: model steps taken at most for one gap in the time stamps (100 Hz steps);
+    parallel: filter on numba's threads (all cores; :data:`core.filter.kernels.filter_trial_parallel`,
+    the same bits as on one thread) where the threading layer allows it. Off by default: it
+    pays only when nothing else needs the cores (a lone filter over recorded data); beside a
+    busy session thread it is slower than one thread (docs/estimation.md).
     """
 
     n_particles: int = 1000
@@ -73,6 +72,7 @@ class FilterSettings:
     roughening_floor: float = 1e-3
     reseed_std: float = 0.05
     max_gap_steps: int = 50
+    parallel: bool = False
 
     def __post_init__(self):
         if not (isinstance(self.n_particles, int) and self.n_particles >= 2):
@@ -228,7 +228,7 @@ class ParticleFilter:
         self._s = np.zeros((n, 4))
         self._d = np.zeros((n, 4))
         self._z = np.zeros((n, 4))
-        self._parallel = n >= PARALLEL_FROM and parallel_kernels_safe()
+        self._parallel = self.settings.parallel and parallel_kernels_safe()
         self.trials_done = 0  #: index of the next trial the filter expects
         self._last = self._summarise(-1, self._w_hat, self._logw, (n, 0, 0, 0, np.inf))
 

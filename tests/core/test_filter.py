@@ -221,6 +221,22 @@ def test_filter_repeats_for_a_seed_in_any_thread(session):
     assert not np.array_equal(a[-1].w_hat_mean, c[-1].w_hat_mean)
 
 
+def test_the_parallel_setting_gives_the_same_estimates(session):
+    """``FilterSettings(parallel=True)`` runs the kernel on numba's threads (a cloud of several
+    blocks); the estimates are the serial kernel's, bit for bit."""
+    from core.filter.kernels import BLOCK, parallel_kernels_safe
+
+    if not parallel_kernels_safe():
+        pytest.skip("LOUD SKIP: numba has no thread-safe threading layer here (tbb or omp)")
+    n = 2 * BLOCK + 40
+    pf, serial = run_filter(session, trials=4, settings=FilterSettings(n_particles=n))
+    pp, parallel = run_filter(session, trials=4, settings=FilterSettings(n_particles=n, parallel=True))
+    assert pp._parallel and not pf._parallel, "the setting must pick the kernel"
+    for a, b in zip(serial, parallel):
+        np.testing.assert_array_equal(a.w_hat_mean, b.w_hat_mean)
+        assert a.fme_lo == b.fme_lo and a.fme_hi == b.fme_hi and a.resampled == b.resampled
+
+
 def test_restored_checkpoint_continues_exactly(session):
     pf, full = run_filter(session, trials=6)
     pf3, _ = run_filter(session, trials=3)
