@@ -56,9 +56,10 @@ class FilterSettings:
     reseed_std: SD of a re-seeded cloud around the last estimate (synergy-weight units);
     max_gap_steps: model steps taken at most for one gap in the time stamps (100 Hz steps);
     parallel: filter on numba's threads (all cores; :data:`core.filter.kernels.filter_trial_parallel`,
-    the same bits as on one thread) where the threading layer allows it. Off by default: it
-    pays only when nothing else needs the cores (a lone filter over recorded data); beside a
-    busy session thread it is slower than one thread (docs/estimation.md).
+    the same bits as on one thread) where the threading layer allows it; the co-adapted filter
+    has no parallel kernel and ignores it. Off by default: it pays only when nothing else needs
+    the cores (a lone filter over recorded data); beside a busy session thread it is slower
+    than one thread (docs/estimation.md).
     """
 
     n_particles: int = 1000
