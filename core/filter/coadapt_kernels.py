@@ -43,7 +43,7 @@ import math
 import numpy as np
 from numba import njit
 
-from core.filter.kernels import (BLOCK, block_bounds, ess_of, normalized_weights, resample_cloud, sample_seed,
+from core.filter.kernels import (block_bounds, block_count, ess_of, normalized_weights, resample_cloud, sample_seed,
                                  weighted_w_stats)
 from core.model import A, DT, ETA, MU, SIGMA_U, synergy_step
 from core.random import normal, seed_state
@@ -247,7 +247,7 @@ def coadapt_trial(fixed, W, D, sigma_rad, nu, z_obs, x_obs, steps, target, w_hat
         sample = sample_seed(seed, k)
         seed_state(sample, state)  # the sample's own stream: re-seeding and resampling
         kk = k - 1 if k > 0 else 0
-        for b in range((n + BLOCK - 1) // BLOCK):
+        for b in range(block_count(n)):
             seed_state(sample_seed(sample, b), rng)  # the block's stream, as in the fixed filter
             lo, hi = block_bounds(b, n)
             if k == 0:

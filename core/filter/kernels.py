@@ -48,6 +48,22 @@ def sample_seed(seed, k):
     return h ^ (h >> np.uint64(29))
 
 
+@njit(cache=True, nogil=True, inline="always")
+def block_count(n):
+    """Number of blocks of :data:`BLOCK` particles in a cloud of ``n`` (the last may be shorter)."""
+    return (n + BLOCK - 1) // BLOCK
+
+
+@njit(cache=True, nogil=True, inline="always")
+def block_bounds(b, n):
+    """First and one-past-last particle of block ``b`` of ``n`` particles, as unsigned
+    integers: numba checks every signed array index for a negative value to wrap around, which
+    LLVM cannot prove away for a loop that starts at ``b * BLOCK`` (about 8 % of the filter's
+    time); an unsigned index has no such check."""
+    lo = np.uint64(b) * np.uint64(BLOCK)
+    return lo, min(np.uint64(n), lo + np.uint64(BLOCK))
+
+
 @njit(cache=True, nogil=True)
 def sample_noise(seed, k, n, n_steps, degenerate, resample):
     """The draws :func:`filter_trial` makes at sample ``k`` (see the module docstring).
@@ -60,10 +76,9 @@ def sample_noise(seed, k, n, n_steps, degenerate, resample):
     state = np.empty(4, dtype=np.uint64)
     drift = np.zeros((n, 8))
     process = np.empty((n_steps, n, 4))
-    for b in range((n + BLOCK - 1) // BLOCK):
+    for b in range(block_count(n)):
         seed_state(sample_seed(sample, b), state)
-        lo = b * BLOCK
-        hi = min(n, lo + BLOCK)
+        lo, hi = block_bounds(b, n)
         if k == 0:
             fill_normal(state, drift[lo:hi])
         for t in range(n_steps):
@@ -233,16 +248,6 @@ def _finite4(y):
     return np.isfinite(y[0]) and np.isfinite(y[1]) and np.isfinite(y[2]) and np.isfinite(y[3])
 
 
-@njit(cache=True, nogil=True, inline="always")
-def block_bounds(b, n):
-    """First and one-past-last particle of block ``b`` of ``n`` particles, as unsigned
-    integers: numba checks every signed array index for a negative value to wrap around, which
-    LLVM cannot prove away for a loop that starts at ``b * BLOCK`` (about 8 % of the filter's
-    time); an unsigned index has no such check."""
-    lo = np.uint64(b) * np.uint64(BLOCK)
-    return lo, min(np.uint64(n), lo + np.uint64(BLOCK))
-
-
 def _make_filter_trial(loop):
     """The trial kernel with its loops over particle blocks run by ``loop``: ``range`` (one
     thread) or ``numba.prange`` (both cores). The function is the same either way and so are its
@@ -289,7 +294,7 @@ def _make_filter_trial(loop):
         """
         n = w_hat.shape[0]
         T = z_obs.shape[0]
-        n_blocks = (n + BLOCK - 1) // BLOCK
+        n_blocks = block_count(n)
         dt = p[DT]
         sq_dt = np.sqrt(dt)
         sq_d = np.sqrt(D)
