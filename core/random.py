@@ -56,25 +56,56 @@ def _tables():
 _KN, _WN, _FN = _tables()
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _splitmix(z):
+    """splitmix64's output function of the counter value ``z``."""
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return z ^ (z >> np.uint64(31))
+
+
+@njit(cache=True, nogil=True)
+def seeded(seed):
+    """The generator state for an integer seed, by splitmix64, as a value (see :func:`load`)."""
+    x = np.uint64(seed)
+    x += np.uint64(0x9E3779B97F4A7C15)
+    a = _splitmix(x)
+    x += np.uint64(0x9E3779B97F4A7C15)
+    b = _splitmix(x)
+    x += np.uint64(0x9E3779B97F4A7C15)
+    c = _splitmix(x)
+    x += np.uint64(0x9E3779B97F4A7C15)
+    return a, b, c, _splitmix(x)
+
+
 @njit(cache=True, nogil=True)
 def seed_state(seed, state):
     """Fill ``state`` (uint64[4]) from an integer seed with splitmix64."""
-    x = np.uint64(seed)
-    for i in range(4):
-        x += np.uint64(0x9E3779B97F4A7C15)
-        z = x
-        z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-        z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-        state[i] = z ^ (z >> np.uint64(31))
+    store(seeded(seed), state)
 
 
 @njit(cache=True, nogil=True, inline="always")
-def next_u64(state):
-    """The next 64-bit word of xoshiro256++ (state updated in place)."""
-    s0 = state[0]
-    s1 = state[1]
-    s2 = state[2]
-    s3 = state[3]
+def load(state):
+    """The generator state ``state`` (uint64[4]) as a value: a 4-tuple the ``*_v`` functions
+    take and return. A kernel that draws many numbers in a loop keeps this value in registers;
+    through the array every draw stores and reloads the state, because numba cannot prove that
+    the other arrays a loop writes do not overlap it (a particle filter step: about 15 %)."""
+    return state[0], state[1], state[2], state[3]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def store(g, state):
+    """Write the state value ``g`` (from :func:`load` or a ``*_v`` function) back to ``state``."""
+    state[0] = g[0]
+    state[1] = g[1]
+    state[2] = g[2]
+    state[3] = g[3]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def next_u64_v(g):
+    """The next 64-bit word of xoshiro256++ from the state value ``g``: ``(word, new g)``."""
+    s0, s1, s2, s3 = g
     a = s0 + s3
     result = ((a << np.uint64(23)) | (a >> np.uint64(41))) + s0
     t = s1 << np.uint64(17)
@@ -84,38 +115,62 @@ def next_u64(state):
     s0 ^= s3
     s2 ^= t
     s3 = (s3 << np.uint64(45)) | (s3 >> np.uint64(19))
-    state[0] = s0
-    state[1] = s1
-    state[2] = s2
-    state[3] = s3
-    return result
+    return result, (s0, s1, s2, s3)
 
 
 @njit(cache=True, nogil=True, inline="always")
-def uniform(state):
-    """A uniform double in [0, 1) from the top 53 bits."""
-    return np.float64(next_u64(state) >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+def uniform_v(g):
+    """A uniform double in [0, 1) from the top 53 bits: ``(value, new g)``."""
+    r, g = next_u64_v(g)
+    return np.float64(r >> np.uint64(11)) * (1.0 / 9007199254740992.0), g
 
 
 @njit(cache=True, nogil=True, inline="always")
-def normal(state):
-    """A standard normal draw (ziggurat)."""
+def normal_v(g):
+    """A standard normal draw (ziggurat): ``(value, new g)``."""
     while True:
-        r = next_u64(state)
+        r, g = next_u64_v(g)
         iz = np.int64(r & np.uint64(255))
         j = np.int64(r) >> np.int64(11)  # signed 53-bit value, bits 11-63
         x = j * _WN[iz]
         if abs(j) < _KN[iz]:
-            return x
+            return x, g
         if iz == 0:
             # the tail beyond _R (Marsaglia 1964)
             while True:
-                xx = -np.log(1.0 - uniform(state)) / _R
-                yy = -np.log(1.0 - uniform(state))
+                u1, g = uniform_v(g)
+                u2, g = uniform_v(g)
+                xx = -np.log(1.0 - u1) / _R
+                yy = -np.log(1.0 - u2)
                 if yy + yy >= xx * xx:
-                    return _R + xx if j > 0 else -(_R + xx)
-        if _FN[iz] + uniform(state) * (_FN[iz - 1] - _FN[iz]) < np.exp(-0.5 * x * x):
-            return x
+                    return (_R + xx if j > 0 else -(_R + xx)), g
+        u, g = uniform_v(g)
+        if _FN[iz] + u * (_FN[iz - 1] - _FN[iz]) < np.exp(-0.5 * x * x):
+            return x, g
+
+
+@njit(cache=True, nogil=True, inline="always")
+def next_u64(state):
+    """The next 64-bit word of xoshiro256++ (state updated in place)."""
+    r, g = next_u64_v(load(state))
+    store(g, state)
+    return r
+
+
+@njit(cache=True, nogil=True, inline="always")
+def uniform(state):
+    """A uniform double in [0, 1) from the top 53 bits (state updated in place)."""
+    u, g = uniform_v(load(state))
+    store(g, state)
+    return u
+
+
+@njit(cache=True, nogil=True, inline="always")
+def normal(state):
+    """A standard normal draw (ziggurat; state updated in place)."""
+    x, g = normal_v(load(state))
+    store(g, state)
+    return x
 
 
 @njit(cache=True, nogil=True)

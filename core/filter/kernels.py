@@ -30,7 +30,7 @@ import numba
 import numpy as np
 from numba import njit, prange
 
-from core.random import fill_normal, normal, seed_state, uniform
+from core.random import fill_normal, normal, normal_v, seed_state, seeded, uniform
 from core.model import A, DT, ETA, GAMMA, K_P, MU, SIGMA_Q, SIGMA_U
 
 #: Particles per noise stream and per partial sum (module docstring): a block is the unit of
@@ -248,6 +248,124 @@ def _finite4(y):
     return np.isfinite(y[0]) and np.isfinite(y[1]) and np.isfinite(y[2]) and np.isfinite(y[3])
 
 
+#: Places in :func:`step_constants`' array.
+_DT, _K_P, _MINUS_ETA, _MU, _MINUS_A, _MINUS_DT_GAMMA, _C_Q, _C_U0, _DRIFT = range(9)
+
+
+@njit(cache=True, nogil=True)
+def step_constants(p, trial_drift):
+    """The model step's constants, hoisted out of the particle loop (:func:`_advance_block`)."""
+    dt = p[DT]
+    sq_dt = np.sqrt(dt)
+    c = np.empty(9)
+    c[_DT] = dt
+    c[_K_P] = p[K_P]
+    c[_MINUS_ETA] = -p[ETA]
+    c[_MU] = p[MU]
+    c[_MINUS_A] = -p[A]
+    c[_MINUS_DT_GAMMA] = -dt * p[GAMMA]
+    c[_C_Q] = p[SIGMA_Q] * sq_dt
+    c[_C_U0] = p[SIGMA_U] * sq_dt * 0.0  # the command noise term of synergy_step, with zero noise
+    c[_DRIFT] = trial_drift
+    return c
+
+
+@njit(cache=True, nogil=True)
+def _advance_block(lo, hi, g, first, n_steps, c, W, D, sq_d, z_first, e0, e1, observed, y, inv_s,
+                   w_hat, s, d, z, logw, ll):
+    """One sample of :func:`filter_trial` for the particles ``lo`` to ``hi`` (one block), with
+    the block's generator value ``g`` (:func:`core.random.seeded`): at the trial's first sample
+    (``first``) the reset of s, d, z and the drift of W_hat; then ``n_steps`` model steps (the
+    command law seeing the cursor error ``e0``, ``e1``); when ``observed``, the log weights
+    before normalisation into ``ll`` for the observation ``y`` (inverse innovation variances
+    ``inv_s``). Returns the block's largest of them (-inf when none, or not ``observed``).
+
+    A function of its own, called once per block, so that the generator stays in registers
+    through the block (numba's analysis of a parallel loop rejects the tuple value); the
+    particle's state is read into locals for its step, because numba cannot tell the compiler
+    that the arrays do not overlap, so every store would order the loads after it. One core,
+    x real time at N = 1000 / 2000: 273 / 136 with both in memory, 305 / 153 with the generator
+    in registers, 325 / 158 with the particle's state in locals too (the same bits)."""
+    dt = c[_DT]
+    k_p = c[_K_P]
+    minus_eta = c[_MINUS_ETA]
+    mu = c[_MU]
+    minus_a = c[_MINUS_A]
+    minus_dt_gamma = c[_MINUS_DT_GAMMA]
+    c_q = c[_C_Q]
+    c_u0 = c[_C_U0]
+    W00, W01, W02, W03 = W[0, 0], W[0, 1], W[0, 2], W[0, 3]
+    W10, W11, W12, W13 = W[1, 0], W[1, 1], W[1, 2], W[1, 3]
+    D0, D1, D2, D3 = D[0], D[1], D[2], D[3]
+    if first:
+        drift = c[_DRIFT]
+        for i in range(lo, hi):
+            for j in range(4):
+                s[i, j] = 0.0
+                d[i, j] = 0.0
+                z[i, j] = z_first[j]
+            for a in range(8):
+                x_n, g = normal_v(g)
+                w_hat[i, a // 4, a % 4] += drift * x_n
+    for _ in range(n_steps):
+        for i in range(lo, hi):
+            x_n, g = normal_v(g)
+            nu0 = sq_d[0] * x_n
+            x_n, g = normal_v(g)
+            nu1 = sq_d[1] * x_n
+            x_n, g = normal_v(g)
+            nu2 = sq_d[2] * x_n
+            x_n, g = normal_v(g)
+            nu3 = sq_d[3] * x_n
+            # core.model.synergy_step without command noise and without the cursor update,
+            # written out with its constants hoisted and the particle's state in locals: the
+            # same operations in the same order
+            s0, s1, s2, s3 = s[i, 0], s[i, 1], s[i, 2], s[i, 3]
+            d0, d1, d2, d3 = d[i, 0], d[i, 1], d[i, 2], d[i, 3]
+            a0, a1, a2, a3 = w_hat[i, 0, 0], w_hat[i, 0, 1], w_hat[i, 0, 2], w_hat[i, 0, 3]
+            b0, b1, b2, b3 = w_hat[i, 1, 0], w_hat[i, 1, 1], w_hat[i, 1, 2], w_hat[i, 1, 3]
+            z[i, 0] += dt * s0
+            z[i, 1] += dt * s1
+            z[i, 2] += dt * s2
+            z[i, 3] += dt * s3
+            v0 = (((0.0 + a0 * s0) + a1 * s1) + a2 * s2) + a3 * s3
+            v1 = (((0.0 + b0 * s0) + b1 * s1) + b2 * s2) + b3 * s3
+            wd0 = (((0.0 + (a0 - W00) * d0) + (a1 - W01) * d1) + (a2 - W02) * d2) + (a3 - W03) * d3
+            wd1 = (((0.0 + (b0 - W10) * d0) + (b1 - W11) * d1) + (b2 - W12) * d2) + (b3 - W13) * d3
+            g0 = v0 - k_p * e0
+            g1 = v1 - k_p * e1
+            gw0 = minus_dt_gamma * wd0
+            gw1 = minus_dt_gamma * wd1
+            s[i, 0] = s0 + (dt * (minus_eta * (D0 * (a0 * g0 + b0 * g1) + mu * s0)) + c_u0)
+            s[i, 1] = s1 + (dt * (minus_eta * (D1 * (a1 * g0 + b1 * g1) + mu * s1)) + c_u0)
+            s[i, 2] = s2 + (dt * (minus_eta * (D2 * (a2 * g0 + b2 * g1) + mu * s2)) + c_u0)
+            s[i, 3] = s3 + (dt * (minus_eta * (D3 * (a3 * g0 + b3 * g1) + mu * s3)) + c_u0)
+            d[i, 0] = d0 + (dt * (minus_a * d0 + s0) + c_q * nu0)
+            d[i, 1] = d1 + (dt * (minus_a * d1 + s1) + c_q * nu1)
+            d[i, 2] = d2 + (dt * (minus_a * d2 + s2) + c_q * nu2)
+            d[i, 3] = d3 + (dt * (minus_a * d3 + s3) + c_q * nu3)
+            w_hat[i, 0, 0] = a0 + gw0 * d0
+            w_hat[i, 0, 1] = a1 + gw0 * d1
+            w_hat[i, 0, 2] = a2 + gw0 * d2
+            w_hat[i, 0, 3] = a3 + gw0 * d3
+            w_hat[i, 1, 0] = b0 + gw1 * d0
+            w_hat[i, 1, 1] = b1 + gw1 * d1
+            w_hat[i, 1, 2] = b2 + gw1 * d2
+            w_hat[i, 1, 3] = b3 + gw1 * d3
+    best = -np.inf
+    if observed:
+        for i in range(lo, hi):
+            acc = 0.0
+            for j in range(4):
+                r = y[j] - z[i, j]
+                acc += r * r * inv_s[j]
+            v = logw[i] - 0.5 * acc
+            ll[i] = v
+            if v > best:
+                best = v
+    return best
+
+
 def _make_filter_trial(loop):
     """The trial kernel with its loops over particle blocks run by ``loop``: ``range`` (one
     thread) or ``numba.prange`` (both cores). The function is the same either way and so are its
@@ -272,10 +390,11 @@ def _make_filter_trial(loop):
 
         Sample k: ``steps[k]`` Euler-Maruyama steps of :func:`core.model.synergy_step`
         (noise-free command, perceptual noise on d), the command law seeing the cursor
-        ``x_obs[k - 1]`` (the one shown; ``x_obs[0]`` for k = 0), written out in the particle
-        loop with the parameters hoisted and the unused cursor update left out (the same
-        operations in the same order, so the same bits; tests/core/test_filter_numpy.py checks
-        the kernel against an independent NumPy version of the filter); then observation
+        ``x_obs[k - 1]`` (the one shown; ``x_obs[0]`` for k = 0), written out in
+        :func:`_advance_block` with the parameters hoisted and the unused cursor update left
+        out (the same operations in the same order, so the same bits;
+        tests/core/test_filter_numpy.py checks the kernel against an independent NumPy version
+        of the filter); then observation
         ``z_obs[k] ~ N(z, sigma_rad^2 D)`` (observation 0 only places the cloud) weights each
         particle by its Kalman predictive density and updates its means. A non-finite
         observation is skipped (counted as missing). Particles are handled in blocks of
@@ -296,7 +415,6 @@ def _make_filter_trial(loop):
         T = z_obs.shape[0]
         n_blocks = block_count(n)
         dt = p[DT]
-        sq_dt = np.sqrt(dt)
         sq_d = np.sqrt(D)
         var_obs = np.empty(4)
         q_s = np.empty(4)  # command noise variance per step
@@ -320,13 +438,7 @@ def _make_filter_trial(loop):
         gain_z = np.zeros(4)
         gain_s = np.zeros(4)
         inv_s = np.zeros(4)
-        k_p = p[K_P]
-        minus_eta = -p[ETA]
-        mu = p[MU]
-        minus_a = -p[A]
-        minus_dt_gamma = -dt * p[GAMMA]
-        c_q = p[SIGMA_Q] * sq_dt
-        c_u0 = p[SIGMA_U] * sq_dt * 0.0  # the command noise term of synergy_step, with zero noise
+        consts = step_constants(p, trial_drift)
         ll = np.empty(n)
         idx = np.empty(n, dtype=np.int64)
         w_new = np.empty_like(w_hat)
@@ -334,8 +446,6 @@ def _make_filter_trial(loop):
         d_new = np.empty_like(d)
         z_new = np.empty_like(z)
         state = np.empty(4, dtype=np.uint64)
-        block_states = np.empty((n_blocks, 4), dtype=np.uint64)
-        block_noise = np.empty((n_blocks, 4))
         block_best = np.empty(n_blocks)
         block_s1 = np.empty(n_blocks)
         block_s2 = np.empty(n_blocks)
@@ -373,58 +483,10 @@ def _make_filter_trial(loop):
             e0 = target[0] - x_obs[kk, 0]
             e1 = target[1] - x_obs[kk, 1]
             for b in loop(n_blocks):
-                rng = block_states[b]  # views of arrays made outside: nothing allocated in a
-                nu_q = block_noise[b]  # parallel loop (numba would hoist it and share it)
-                seed_state(sample_seed(sample, b), rng)
                 lo, hi = block_bounds(b, n)
-                if k == 0:
-                    for i in range(lo, hi):
-                        for j in range(4):
-                            s[i, j] = 0.0
-                            d[i, j] = 0.0
-                            z[i, j] = z_obs[0, j]
-                        for a in range(8):
-                            w_hat[i, a // 4, a % 4] += trial_drift * normal(rng)
-                for _ in range(n_steps):
-                    for i in range(lo, hi):
-                        for j in range(4):
-                            nu_q[j] = sq_d[j] * normal(rng)
-                        for j in range(4):
-                            z[i, j] += dt * s[i, j]
-                        # core.model.synergy_step without command noise and without the cursor
-                        # update, written out with its constants hoisted: the same operations
-                        # in the same order
-                        v0 = 0.0
-                        v1 = 0.0
-                        wd0 = 0.0
-                        wd1 = 0.0
-                        for j in range(4):
-                            v0 += w_hat[i, 0, j] * s[i, j]
-                            v1 += w_hat[i, 1, j] * s[i, j]
-                            wd0 += (w_hat[i, 0, j] - W[0, j]) * d[i, j]
-                            wd1 += (w_hat[i, 1, j] - W[1, j]) * d[i, j]
-                        g0 = v0 - k_p * e0
-                        g1 = v1 - k_p * e1
-                        for j in range(4):
-                            ds = minus_eta * (D[j] * (w_hat[i, 0, j] * g0 + w_hat[i, 1, j] * g1)
-                                              + mu * s[i, j])
-                            dj = d[i, j]
-                            d[i, j] += dt * (minus_a * dj + s[i, j]) + c_q * nu_q[j]
-                            s[i, j] += dt * ds + c_u0
-                            w_hat[i, 0, j] += minus_dt_gamma * wd0 * dj
-                            w_hat[i, 1, j] += minus_dt_gamma * wd1 * dj
-                best_b = -np.inf
-                if observed:
-                    for i in range(lo, hi):
-                        acc = 0.0
-                        for j in range(4):
-                            r = z_obs[k, j] - z[i, j]
-                            acc += r * r * inv_s[j]
-                        v = logw[i] - 0.5 * acc
-                        ll[i] = v
-                        if v > best_b:
-                            best_b = v
-                block_best[b] = best_b
+                block_best[b] = _advance_block(lo, hi, seeded(sample_seed(sample, b)), k == 0, n_steps,
+                                               consts, W, D, sq_d, z_obs[0], e0, e1, observed,
+                                               z_obs[k], inv_s, w_hat, s, d, z, logw, ll)
             if k == 0:
                 continue
             if not observed:
