@@ -39,6 +39,13 @@ CURSOR_ENTRIES = ((0, 1), (1, 2))
 COLORS = ("#1f77b4", "#d62728")
 COALESCE_MS = 40  #: news of one trial arriving within this is drawn once
 STAGE_MS = 16  #: during a session, one plot is redrawn per this interval (about a frame)
+#: The trial axes end at the next multiple of this above the last trial, the value axes on
+#: round steps (:func:`y_extent`), and the left axes have a fixed width (px): an axis whose
+#: range or width changes lays out its ticks again and repaints its plot, or with a new width
+#: every plot of the layout (up to 28 ms a repaint under load in training, when the axes
+#: followed every trial's data and the left axes their tick labels' width).
+X_STEP = 50
+AXIS_WIDTH = 52
 TRUE = "#ff7f0e"
 
 
@@ -139,12 +146,39 @@ class SkillSeries:
         return series
 
 
+def x_extent(n: int) -> int:
+    """The right end of a trial axis showing trials 0 to ``n - 1``: the next multiple of
+    :data:`X_STEP` above them."""
+    return X_STEP * (max(n - 1, 0) // X_STEP + 1)
+
+
+def y_extent(lo: float, hi: float) -> tuple[float, float]:
+    """A value axis holding ``lo`` to ``hi``, its ends on multiples of a round step: the
+    smallest of 1, 2 or 5 x 10^n that fits at most 20 times into the largest magnitude of the
+    data. It changes only when the data cross a step, not with every trial."""
+    magnitude = max(abs(lo), abs(hi), hi - lo)
+    if magnitude == 0.0:
+        return -1.0, 1.0
+    decade = 10.0 ** np.floor(np.log10(magnitude))
+    step = next(decade * f for f in (0.1, 0.2, 0.5, 1.0) if magnitude / (decade * f) <= 20)
+    a, b = np.floor(lo / step) * step, np.ceil(hi / step) * step
+    return float(a), float(b if b > a else a + step)
+
+
 def _band(color):
     """Two invisible curves and the filled band between them."""
     lo_curve = pg.PlotDataItem(pen=pg.mkPen(None))
     hi_curve = pg.PlotDataItem(pen=pg.mkPen(None))
     fill = pg.FillBetweenItem(lo_curve, hi_curve, brush=pg.mkBrush(color + "40"))
     return lo_curve, hi_curve, fill
+
+
+def _fix_axes(plot) -> None:
+    """The left axis: plain numbers (FME 0.9, not 900 x 0.001) and :data:`AXIS_WIDTH`; the
+    axes no longer follow the data (:meth:`LivePlots._show_range` sets them)."""
+    plot.getAxis("left").enableAutoSIPrefix(False)
+    plot.getAxis("left").setWidth(AXIS_WIDTH)
+    plot.disableAutoRange()
 
 
 class LivePlots(pg.GraphicsLayoutWidget):
@@ -210,7 +244,10 @@ class LivePlots(pg.GraphicsLayoutWidget):
             [[(k + 1, f"target {target_name(k)}") for k in range(len(TARGETS))]])
         self.decision_labels: list[pg.TextItem] = []
         for plot in (self.fme_plot, self.w_plot, self.re_plot, self.sot_plot, self.decision_plot):
-            plot.getAxis("left").enableAutoSIPrefix(False)  # FME 0.9, not 900 x 0.001
+            _fix_axes(plot)
+        self._ranges = {}  # plot -> its axes' (x end, y range) now
+        for plot in (self.fme_plot, self.w_plot, self.re_plot, self.sot_plot):
+            self._show_range(plot, ())
         self.ci.layout.setRowStretchFactor(0, 3)
         self.ci.layout.setRowStretchFactor(1, 3)
         self.ci.layout.setRowStretchFactor(2, 2)
@@ -294,30 +331,39 @@ class LivePlots(pg.GraphicsLayoutWidget):
     def _draw_re(self) -> None:
         s = self.series
         k = np.asarray(s.k, dtype=float)
-        self.re_points.setData(k, np.asarray(s.re))
+        re = np.asarray(s.re, dtype=float)
+        self.re_points.setData(k, re)
         if len(k):
-            self.re_mean.setData(k, np.cumsum(s.re) / np.arange(1, len(k) + 1))
+            self.re_mean.setData(k, np.cumsum(re) / np.arange(1, len(k) + 1))
+        self._show_range(self.re_plot, k, re)
 
     def _draw_sot(self) -> None:
         s = self.series
         k = np.asarray(s.k, dtype=float)
+        sot = np.asarray(s.sot, dtype=float)
         if len(k):
             self.sot_pair.setData(k, s.sot_pair_mean())
-        self.sot_points.setData(k, np.asarray(s.sot))
+        self.sot_points.setData(k, sot)
+        self._show_range(self.sot_plot, k, sot)
 
     def _draw_fme(self) -> None:
         s = self.series
-        self.fme_true.setData(np.asarray(s.true_k, dtype=float), np.asarray(s.true_fme))
+        tk = np.asarray(s.true_k, dtype=float)
+        self.fme_true.setData(tk, np.asarray(s.true_fme))
         ek = np.asarray(s.est_k, dtype=float)
         self.fme_mean.setData(ek, np.asarray(s.fme_mean))
         self.fme_lo.setData(ek, np.asarray(s.fme_lo))
         self.fme_hi.setData(ek, np.asarray(s.fme_hi))
+        self._show_range(self.fme_plot, np.concatenate([ek, tk]), s.true_fme, s.fme_mean, s.fme_lo, s.fme_hi)
 
     def _draw_w(self) -> None:
         s = self.series
         tk = np.asarray(s.true_k, dtype=float)
+        shown = []
         for line, (i, j) in zip(self.w_true, CURSOR_ENTRIES):
-            line.setData(tk, np.array([w[i, j] for w in s.true_w_hat]))
+            true = np.array([w[i, j] for w in s.true_w_hat])
+            line.setData(tk, true)
+            shown.append(true)
         ek = np.asarray(s.est_k, dtype=float)
         for line, err, (i, j) in zip(self.w_mean, self.w_err, CURSOR_ENTRIES):
             mean = np.array([w[i, j] for w in s.w_mean])
@@ -325,6 +371,8 @@ class LivePlots(pg.GraphicsLayoutWidget):
             line.setData(ek, mean)
             ok = np.isfinite(sd)
             err.setData(x=ek[ok], y=mean[ok], height=2 * sd[ok])
+            shown += [mean, mean[ok] - sd[ok], mean[ok] + sd[ok]]
+        self._show_range(self.w_plot, np.concatenate([ek, tk]), *shown)
         if s.gamma_k:
             if self.gamma_plot is None:
                 self._add_gamma_plot()
@@ -332,6 +380,20 @@ class LivePlots(pg.GraphicsLayoutWidget):
             self.gamma_mean.setData(gk, np.asarray(s.gamma_mean))
             self.gamma_lo.setData(gk, np.asarray(s.gamma_lo))
             self.gamma_hi.setData(gk, np.asarray(s.gamma_hi))
+            self._show_range(self.gamma_plot, gk, s.gamma_mean, s.gamma_lo, s.gamma_hi)
+
+    def _show_range(self, plot, k, *values) -> None:
+        """Set ``plot``'s axes to :func:`x_extent` of the trial numbers ``k`` and
+        :func:`y_extent` of the finite ``values``, when they changed."""
+        x_end = x_extent(int(np.max(k)) + 1 if len(k) else 0)
+        y = np.concatenate([np.ravel(np.asarray(v, dtype=float)) for v in values]) if values else np.zeros(0)
+        y = y[np.isfinite(y)]
+        y_range = y_extent(float(y.min()), float(y.max())) if len(y) else None
+        if self._ranges.get(plot) != (x_end, y_range):
+            self._ranges[plot] = (x_end, y_range)
+            plot.setXRange(0, x_end, padding=0.02)
+            if y_range is not None:
+                plot.setYRange(*y_range, padding=0.02)
 
     def _add_gamma_plot(self) -> None:
         """The co-adapted filter's learning rate: posterior mean of gamma and its 90 % band."""
@@ -343,7 +405,7 @@ class LivePlots(pg.GraphicsLayoutWidget):
         self.gamma_mean = self.gamma_plot.plot(pen=pg.mkPen(COLORS[0], width=2), name="gamma, mean")
         self.gamma_plot.setLabel("bottom", "trial")
         self.gamma_plot.setLabel("left", "gamma (1/s per (rad/s)^2)")
-        self.gamma_plot.getAxis("left").enableAutoSIPrefix(False)
+        _fix_axes(self.gamma_plot)
 
     def redraw_decision(self) -> None:
         for text in self.decision_labels:

@@ -6,7 +6,9 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from console.gui.plots import STAGE_MS, LivePlots
+import pytest
+
+from console.gui.plots import AXIS_WIDTH, STAGE_MS, LivePlots, x_extent, y_extent
 from sessions.events import EstimateReady
 
 
@@ -53,3 +55,38 @@ def test_flush_draws_everything_still_staged_at_once(qtbot):
     plots.flush()  # the end of a session
     assert drawn(plots.re_points) == 1 and drawn(plots.sot_points) == 1 and drawn(plots.w_mean[1]) == 1
     assert not plots._stager.isActive()
+
+
+def test_value_axes_end_on_round_steps():
+    # the smallest of 1, 2, 5 x 10^n fitting at most 20 times into the largest magnitude
+    assert y_extent(0.7, 0.9) == pytest.approx((0.65, 0.9))  # 0.9 / 0.05 = 18
+    assert y_extent(0.05, 1.2) == pytest.approx((0.0, 1.2))  # 1.2 / 0.1 = 12
+    assert y_extent(-2.0, -1.0) == pytest.approx((-2.0, -1.0))  # 2 / 0.1 = 20
+    assert y_extent(120.0, 480.0) == pytest.approx((100.0, 500.0))  # 480 / 50 < 20 < 480 / 20
+    assert y_extent(0.1, 0.1) == pytest.approx((0.09, 0.1))  # one value: one step below it
+    assert y_extent(0.0, 0.0) == (-1.0, 1.0)
+    assert [x_extent(n) for n in (0, 1, 50, 51, 480)] == [50, 50, 50, 100, 500]
+
+
+def test_the_axes_change_only_when_the_data_cross_a_step(qtbot):
+    """A new axis range lays the axis out and repaints its plot: it must not happen with every
+    trial. Trials 0-49 of a slowly falling FME keep one trial axis; trial 50 extends it."""
+    plots = LivePlots()
+    qtbot.addWidget(plots)
+    plots.show()
+    qtbot.waitExposed(plots)
+    ranges = []
+    plots.fme_plot.getViewBox().sigRangeChanged.connect(lambda _vb, r: ranges.append(r))
+    for k in range(51):
+        plots.add_trial(news(k, 0.3, 0.2))
+        plots.add_estimate(estimate(k))
+        plots.flush()
+    x_ends = {round(r[0][1]) for r in ranges}
+    assert x_ends == {51, 102}  # 50 and 100, with 2 % padding
+    # FME 0.5 - 0.01 k falls through 0.5 .. 0.0 (step 0.05: a new lower end every 5 trials)
+    assert len(ranges) <= 1 + 51 // 5 + 2
+    lo, hi = plots.fme_plot.getViewBox().viewRange()[1]
+    assert lo <= -0.1 and hi >= 0.5  # estimate(50) is -0.1, the band's top 0.5
+    # and the left axes keep their width whatever their tick labels (0.5, -0.05, 0.35, ...)
+    widths = [p.getAxis("left").width() for p in (plots.fme_plot, plots.w_plot, plots.re_plot, plots.sot_plot)]
+    assert widths == [AXIS_WIDTH] * 4
