@@ -1,6 +1,7 @@
 """Entry point of the GUI: ``curriculum-console`` without a subcommand calls :func:`run_gui`."""
 from __future__ import annotations
 
+import gc
 import signal
 import sys
 
@@ -21,6 +22,19 @@ def collect_garbage_in_gui_thread():
     from pyqtgraph.util.garbage_collector import GarbageCollector
 
     return GarbageCollector(interval=1.0)
+
+
+def freeze_garbage() -> None:
+    """Collect all garbage now, then exclude every object that survives from later collections
+    (``gc.freeze``): called when a session starts, so that the GUI thread's collections during
+    the session traverse only what the session made. A full collection of a running console's
+    200,000 objects took 75 to 100 ms (186 ms beside a busy loop), and the collector of
+    :func:`collect_garbage_in_gui_thread` ran one every minute or so in training: the game
+    view lost up to ten frames. The objects frozen by an earlier session are unfrozen first,
+    so that its garbage is collected now, between sessions."""
+    gc.unfreeze()
+    gc.collect()
+    gc.freeze()
 
 
 def make_app():

@@ -21,6 +21,7 @@ from PySide6.QtWidgets import (QComboBox, QGroupBox, QHBoxLayout, QLabel, QMessa
                                QPlainTextEdit, QPushButton, QSplitter, QVBoxLayout, QWidget)
 
 from console.gui import live_views
+from console.gui.app import freeze_garbage
 from console.gui.bridge import RunnerBridge, SessionThread
 from console.gui.game_view import GameView, ParticipantWindow, game_state
 from console.gui.plots import LivePlots, SkillSeries
@@ -274,6 +275,7 @@ class SessionPanel(QWidget):
         """Run the session: familiarization, then training, in the runner's thread."""
         p = self.prepared
         self.thread = SessionThread(p.runner, p.bridge, before=p.monitor.stop if p.monitor else None)
+        freeze_garbage()
         self.note("session started")
         self.thread.start()
         self.timer.start()

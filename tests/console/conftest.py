@@ -35,7 +35,9 @@ def garbage_collected_in_the_gui_thread(qapp):
     """As in the console (:func:`console.gui.app.collect_garbage_in_gui_thread`): during a GUI
     test only the GUI thread collects garbage. Afterwards the test's windows are deleted and
     their cycles collected here, in the GUI thread, before automatic collection is back for
-    the tests without Qt; a worker thread collecting them later could deadlock with Qt."""
+    the tests without Qt; a worker thread collecting them later could deadlock with Qt.
+    Objects a session start froze are unfrozen, so that the next test starts as a console
+    does."""
     from console.gui.app import collect_garbage_in_gui_thread
 
     collector = collect_garbage_in_gui_thread()
@@ -43,6 +45,7 @@ def garbage_collected_in_the_gui_thread(qapp):
     collector.timer.stop()
     QApplication.processEvents()
     QApplication.sendPostedEvents(None, QEvent.DeferredDelete)
+    gc.unfreeze()  # what a session start froze (console.gui.app.freeze_garbage)
     gc.collect()
     gc.enable()
 

@@ -2,6 +2,8 @@
 wizard, runs it with a block break, and finds the trials in the plots and in the file."""
 from __future__ import annotations
 
+import gc
+
 import numpy as np
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QWizard
@@ -26,7 +28,11 @@ def test_a_whole_session_from_setup_to_saved_file(qtbot, window, short_config, t
     panel = window.panel
     qtbot.waitUntil(lambda: window.stack.currentWidget() is panel)
     assert "P042" in panel.title.text()
+    assert gc.get_freeze_count() == 0
     qtbot.mouseClick(panel.start_button, Qt.LeftButton)
+    # the start collected the garbage and took what survived out of later collections, so that
+    # the GUI thread's collections during the session stay short (console.gui.app.freeze_garbage)
+    assert gc.get_freeze_count() > 0
     # the block break waits for the experimenter
     qtbot.waitUntil(panel.resume_button.isEnabled, timeout=30000)
     assert panel.resume_button.text() == "Continue with block 2"
