@@ -21,6 +21,7 @@ import numpy as np
 from core.curriculum import Curriculum, Decision, PlanContext, admissible, random_decision
 from core.errors import PluginError, SessionAborted
 from plugins import registry
+from sessions.thread_priority import run_in_background
 
 
 class DecisionScheduler:
@@ -135,6 +136,7 @@ class DecisionScheduler:
         """Run the plugin in its daemon thread, one call at a time (a late earlier call is
         waited for unless this one is given up meanwhile); ``belief`` is the estimator's belief
         as a future of the estimator thread, i.e. after every trial in ``context.history``."""
+        run_in_background()
         while not self._gate.acquire(timeout=0.02):
             if future.cancelled():
                 return

@@ -13,6 +13,7 @@ from typing import Callable
 
 from core.estimator import Estimator, TrialData
 from sessions.recorder import Recorder
+from sessions.thread_priority import run_in_background
 
 
 class EstimatePipeline:
@@ -29,7 +30,7 @@ class EstimatePipeline:
         self.log = log
         self.deliver = deliver
         self.estimates: list[dict] = []
-        self._pool = cf.ThreadPoolExecutor(1, thread_name_prefix="estimator")
+        self._pool = cf.ThreadPoolExecutor(1, thread_name_prefix="estimator", initializer=run_in_background)
         self._futures: list[tuple[int, cf.Future]] = []
         self._stop = threading.Event()
 
