@@ -2,6 +2,7 @@
 whether it tracks a learner (numbers checked against independent computations)."""
 from __future__ import annotations
 
+import math
 import threading
 import time
 
@@ -343,3 +344,23 @@ def test_every_kernel_is_compiled_nogil_and_cached():
                 assert obj.targetoptions.get("nogil") and obj._cache.__class__.__name__ != "NullCache", name
     assert kernels.filter_trial_parallel.targetoptions.get("parallel")
     assert not kernels.filter_trial.targetoptions.get("parallel")
+
+
+def test_the_weights_exponential_is_within_one_ulp_of_numpys():
+    """kernels._reweigh_block writes exp out so that it vectorises; it must stay as exact."""
+    from core.filter.kernels import _reweigh_block
+
+    rng = np.random.default_rng(5)
+    ll = np.concatenate([-rng.uniform(0, 708, 200_000), -rng.uniform(0, 2, 100_000),
+                         [0.0, -1e-300, -708.0, -708.1, -745.0, -800.0, -np.inf, np.nan]]) + 3.0
+    n = len(ll)
+    logw, w, bits = np.empty(n), np.empty(n), np.empty(n, dtype=np.int64)
+    s1, s2 = _reweigh_block(np.uint64(0), np.uint64(n), ll, 3.0, logw, w, bits, bits.view(np.float64))
+    np.testing.assert_array_equal(logw[:-1], ll[:-1] - 3.0)
+    normal = logw >= -708.0
+    ref = np.exp(logw[normal])
+    assert np.max(np.abs(w[normal] - ref) / np.spacing(ref)) <= 1.0
+    assert w[logw == 0.0][0] == 1.0
+    np.testing.assert_array_equal(w[~normal], 0.0)  # below -708, -inf and NaN: weight 0
+    assert s1 == pytest.approx(math.fsum(w), rel=1e-12)
+    assert s2 == pytest.approx(math.fsum(w * w), rel=1e-12)
