@@ -12,7 +12,7 @@ figure gets every core. The figures come from the scripts beside this file:
 | --- | --- | --- |
 | ``snmpc_p4_ms``, ``snmpc_p6_ms``: median thread CPU ms of one decision, M = 16 | bench_snmpc.py | yes |
 | ``filter_n2000_x``, ``filter_n10000_x``: filter speed in multiples of real time (100 Hz) | bench_filter.py | yes / both |
-| ``simulate_s``: wall s of ``simulate`` (480 trials, random, filter on), warm cache | bench_simulate.py | both |
+| ``simulate_s``: wall s of ``simulate`` (480 trials, random, filter on), warm cache, median of 3 runs | bench_simulate.py | both |
 | ``session_mb``: that session's file size, MB | bench_simulate.py | - |
 | ``study_min``: the paper's study (random, heuristic, SNMPC P = 3, 4, 6; 10 seeds x 480 trials), 2 workers | curriculum_study.py | both |
 | ``repaint_gap_ms``: longest gap between two game-view repaints in training (SNMPC P = 4, filter, real time) | bench_gui_latency.py | both |
@@ -93,7 +93,10 @@ def fig_filter(quick: bool, n: int, one_core: bool) -> dict:
 
 
 def fig_simulate(quick: bool) -> dict:
-    """Always the full 480 trials (about 10 s): start-up does not scale with the trials."""
+    """Always the full 480 trials (about 25 s): start-up does not scale with the trials. The
+    median of three runs: single runs of the same code spread by +-10 % on this shared VM."""
+    import numpy as np
+
     trials = 480
     scale = 480 / trials
     with tempfile.TemporaryDirectory() as tmp:
@@ -103,12 +106,16 @@ def fig_simulate(quick: bool) -> dict:
         if trials % 60 == 0:
             cmd += ["--blocks", str(trials // 60)]
         subprocess.run(cmd, check=True, capture_output=True, text=True)  # warms the cache
-        t = time.perf_counter()
-        subprocess.run(cmd, check=True, capture_output=True, text=True)
-        wall = time.perf_counter() - t
+        walls = []
+        for _ in range(3):
+            t = time.perf_counter()
+            subprocess.run(cmd, check=True, capture_output=True, text=True)
+            walls.append(time.perf_counter() - t)
+        wall = float(np.median(walls))
         size = out.stat().st_size / 1e6
-    how = f"{trials} trials, warm cache" + (f", scaled x{scale:g} to 480" if scale != 1 else "")
-    return {"simulate_s": {"value": wall * scale if scale != 1 else wall, "estimated": scale != 1, "how": how},
+    how = f"{trials} trials, warm cache, median of 3 runs" + (f", scaled x{scale:g} to 480" if scale != 1 else "")
+    return {"simulate_s": {"value": wall * scale if scale != 1 else wall, "estimated": scale != 1, "how": how,
+                           "runs_s": walls},
             "session_mb": {"value": size * scale, "estimated": scale != 1,
                            "how": f"file of {trials} trials" + (f", scaled x{scale:g}" if scale != 1 else "")}}
 
