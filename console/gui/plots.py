@@ -238,14 +238,13 @@ class LivePlots(pg.GraphicsLayoutWidget):
         self.decision_bars = pg.BarGraphItem(x=[], height=[], width=0.6, brush=COLORS[0])
         self.decision_plot.addItem(self.decision_bars)
         self.decision_plot.setLabel("left", "probability")
-        self.decision_plot.setYRange(0, 1.45)
-        self.decision_plot.setXRange(0.4, len(TARGETS) + 0.6)
         self.decision_plot.getAxis("bottom").setTicks(
             [[(k + 1, f"target {target_name(k)}") for k in range(len(TARGETS))]])
         self.decision_labels: list[pg.TextItem] = []
         for plot in (self.fme_plot, self.w_plot, self.re_plot, self.sot_plot, self.decision_plot):
             _fix_axes(plot)
         self._ranges = {}  # plot -> its axes' (x end, y range) now
+        self._painted = False
         for plot in (self.fme_plot, self.w_plot, self.re_plot, self.sot_plot):
             self._show_range(plot, ())
         self.ci.layout.setRowStretchFactor(0, 3)
@@ -260,6 +259,20 @@ class LivePlots(pg.GraphicsLayoutWidget):
         self._stager = QTimer(self)
         self._stager.setInterval(STAGE_MS)
         self._stager.timeout.connect(self._draw_next)
+
+    def paintEvent(self, event) -> None:  # noqa: N802 - Qt API
+        """After the first paint, give the decision plot its fixed ranges: pyqtgraph repaints
+        the whole widget at the first change after its first paint (up to 40 ms under load; I
+        did not find why), and this way that repaint comes now, not at a session's first
+        trial, where the game view lost two frames to it."""
+        super().paintEvent(event)
+        if not self._painted:
+            self._painted = True
+            QTimer.singleShot(0, self._set_decision_ranges)
+
+    def _set_decision_ranges(self) -> None:
+        self.decision_plot.setYRange(0, 1.45)
+        self.decision_plot.setXRange(0.4, len(TARGETS) + 0.6)
 
     # -- feeding ------------------------------------------------------------------------------
     def add_trial(self, news) -> None:

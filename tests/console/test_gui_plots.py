@@ -90,3 +90,18 @@ def test_the_axes_change_only_when_the_data_cross_a_step(qtbot):
     # and the left axes keep their width whatever their tick labels (0.5, -0.05, 0.35, ...)
     widths = [p.getAxis("left").width() for p in (plots.fme_plot, plots.w_plot, plots.re_plot, plots.sot_plot)]
     assert widths == [AXIS_WIDTH] * 4
+
+
+def test_the_decision_plot_gets_its_fixed_ranges_once_painted(qtbot):
+    """They are set after the first paint (LivePlots.paintEvent), so that pyqtgraph's one-off
+    repaint of the whole widget comes then and not at a session's first trial."""
+    plots = LivePlots()
+    qtbot.addWidget(plots)
+    plots.show()
+    qtbot.waitExposed(plots)
+
+    def ranges():
+        (x0, x1), (y0, y1) = plots.decision_plot.getViewBox().viewRange()
+        return x0 <= 0.4 and x1 >= 4.6 and y0 <= 0.0 and 1.45 <= y1 < 1.6
+
+    qtbot.waitUntil(ranges, timeout=5000)
