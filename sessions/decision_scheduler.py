@@ -30,18 +30,21 @@ class DecisionScheduler:
     ``context(k, current)`` builds the PlanContext of trial k (without the belief);
     ``belief()`` returns the estimator's belief as a future (None without an estimator);
     ``log(kind, message)`` records an event; ``check_abort()`` raises when the session is being
-    aborted (a wait for a decision honours it within 0.1 s).
+    aborted (a wait for a decision honours it within 0.1 s). ``background``: the planning
+    threads run at a lower priority (:func:`sessions.thread_priority.run_in_background`).
     """
 
     def __init__(self, curriculum: Curriculum, deadline_s: float,
                  context: Callable[[int, int], PlanContext], belief: Callable[[], cf.Future | None],
-                 log: Callable[[str, str], None], check_abort: Callable[[], None]):
+                 log: Callable[[str, str], None], check_abort: Callable[[], None],
+                 background: bool = False):
         self.curriculum = curriculum
         self.deadline_s = deadline_s
         self.context = context
         self.belief = belief
         self.log = log
         self.check_abort = check_abort
+        self.background = background
         self._gate = threading.Lock()  # one curriculum call at a time (see _job)
         self._late: cf.Future | None = None  # a plan that missed its deadline
 
@@ -136,7 +139,8 @@ class DecisionScheduler:
         """Run the plugin in its daemon thread, one call at a time (a late earlier call is
         waited for unless this one is given up meanwhile); ``belief`` is the estimator's belief
         as a future of the estimator thread, i.e. after every trial in ``context.history``."""
-        run_in_background()
+        if self.background:
+            run_in_background()
         while not self._gate.acquire(timeout=0.02):
             if future.cancelled():
                 return

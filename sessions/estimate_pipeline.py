@@ -21,16 +21,20 @@ class EstimatePipeline:
 
     ``log(kind, message)`` records an event; ``deliver(k, row)`` is called for every estimate
     written (in the runner's thread, after the file has it). ``estimates`` holds the rows.
+    ``background``: the estimator's thread runs at a lower priority
+    (:func:`sessions.thread_priority.run_in_background`).
     """
 
     def __init__(self, estimator: Estimator | None, recorder: Recorder,
-                 log: Callable[[str, str], None], deliver: Callable[[int, dict], None]):
+                 log: Callable[[str, str], None], deliver: Callable[[int, dict], None],
+                 background: bool = False):
         self.estimator = estimator
         self.recorder = recorder
         self.log = log
         self.deliver = deliver
         self.estimates: list[dict] = []
-        self._pool = cf.ThreadPoolExecutor(1, thread_name_prefix="estimator", initializer=run_in_background)
+        self._pool = cf.ThreadPoolExecutor(1, thread_name_prefix="estimator",
+                                           initializer=run_in_background if background else None)
         self._futures: list[tuple[int, cf.Future]] = []
         self._stop = threading.Event()
 

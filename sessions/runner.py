@@ -120,11 +120,15 @@ class SessionRunner:
         self._trial_t0 = None
         self._t = 0.0
         self._t_wall = None  # time.monotonic() when the frame at self._t was read
+        # on the wall clock the estimator and the planner yield the CPU to the game's threads;
+        # on a virtual clock nothing waits for a frame (sessions/thread_priority.py)
+        background = not source.virtual_clock
         self.pipeline = EstimatePipeline(estimator, self.recorder, self._event,
-                                         lambda k, row: self._bus.publish(EstimateReady(k, row)))
+                                         lambda k, row: self._bus.publish(EstimateReady(k, row)),
+                                         background=background)
         self.decisions = DecisionScheduler(curriculum, config["protocol.decision_deadline_s"],
                                            self._context, self.pipeline.belief, self._event,
-                                           self._check_abort)
+                                           self._check_abort, background=background)
 
     # -- control from other threads ---------------------------------------------------------
     def pause(self) -> None:

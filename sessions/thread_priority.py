@@ -10,6 +10,8 @@ lower priority: a nice value :data:`BACKGROUND_NICE` above the process's. It sti
 whenever the others do not need it, which is most of the time (the GUI thread paints in a
 few ms per frame), so the estimates and plans are barely later.
 
+Only in sessions on the wall clock (the runner passes ``background``): on a virtual clock
+(``simulate``, studies) nothing waits for a frame, and the filter is what the session waits for.
 Only Linux schedules threads by their own nice value; elsewhere this does nothing.
 """
 from __future__ import annotations

@@ -10,8 +10,10 @@ import pytest
 
 from core.curriculum import Curriculum, random_decision
 from core.estimator import Estimator
+from sessions import config as cfg
 from sessions.decision_scheduler import DecisionScheduler
 from sessions.estimate_pipeline import EstimatePipeline
+from sessions.simulate import build_simulated
 from sessions.thread_priority import BACKGROUND_NICE, run_in_background
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="per-thread nice is Linux's")
@@ -62,18 +64,28 @@ class NiceCurriculum(Curriculum):
         return random_decision(0, 1)
 
 
-def test_the_estimator_thread_runs_in_the_background():
-    pipeline = EstimatePipeline(NiceEstimator(), recorder=None, log=lambda *a: None, deliver=lambda *a: None)
+@pytest.mark.parametrize("background", [True, False])
+def test_the_estimator_thread_runs_in_the_background(background):
+    pipeline = EstimatePipeline(NiceEstimator(), recorder=None, log=lambda *a: None, deliver=lambda *a: None,
+                                background=background)
     try:
-        assert pipeline.belief().result(timeout=10) == expected()
+        assert pipeline.belief().result(timeout=10) == (expected() if background else nice())
     finally:
         pipeline.shutdown()
 
 
-def test_planning_runs_in_the_background():
+@pytest.mark.parametrize("background", [True, False])
+def test_planning_runs_in_the_background(background):
     curriculum = NiceCurriculum()
     scheduler = DecisionScheduler(curriculum, 10.0, context=lambda k, current: None, belief=lambda: None,
-                                  log=lambda *a: None, check_abort=lambda: None)
+                                  log=lambda *a: None, check_abort=lambda: None, background=background)
     future = scheduler.submit(0, 0)
     future.result(timeout=10)
-    assert curriculum.seen == expected()
+    assert curriculum.seen == (expected() if background else nice())
+
+
+@pytest.mark.parametrize("realtime", [True, False])
+def test_only_a_session_on_the_wall_clock_puts_them_in_the_background(realtime):
+    config = cfg.resolve({"glove.realtime": realtime}, source="test")
+    runner = build_simulated(config, None).runner
+    assert runner.decisions.background is realtime
