@@ -89,7 +89,7 @@ def load(state):
     """The generator state ``state`` (uint64[4]) as a value: a 4-tuple the ``*_v`` functions
     take and return. A kernel that draws many numbers in a loop keeps this value in registers;
     through the array every draw stores and reloads the state, because numba cannot prove that
-    the other arrays a loop writes do not overlap it (a particle filter step: about 15 %)."""
+    the other arrays a loop writes do not overlap it (the particle filter: about 12 %)."""
     return state[0], state[1], state[2], state[3]
 
 

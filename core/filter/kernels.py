@@ -288,37 +288,16 @@ def _reweigh_block(lo, hi, ll, best, logw, w, bits, scale):
     return s1, s2
 
 
-#: Places in :func:`step_constants`' array.
-_DT, _K_P, _MINUS_ETA, _MU, _MINUS_A, _MINUS_DT_GAMMA, _C_Q, _C_U0, _DRIFT = range(9)
-
-
 @njit(cache=True, nogil=True)
-def step_constants(p, trial_drift):
-    """The model step's constants, hoisted out of the particle loop (:func:`_advance_block`)."""
-    dt = p[DT]
-    sq_dt = np.sqrt(dt)
-    c = np.empty(9)
-    c[_DT] = dt
-    c[_K_P] = p[K_P]
-    c[_MINUS_ETA] = -p[ETA]
-    c[_MU] = p[MU]
-    c[_MINUS_A] = -p[A]
-    c[_MINUS_DT_GAMMA] = -dt * p[GAMMA]
-    c[_C_Q] = p[SIGMA_Q] * sq_dt
-    c[_C_U0] = p[SIGMA_U] * sq_dt * 0.0  # the command noise term of synergy_step, with zero noise
-    c[_DRIFT] = trial_drift
-    return c
-
-
-@njit(cache=True, nogil=True)
-def _advance_block(lo, hi, g, first, n_steps, c, W, D, sq_d, z_first, e0, e1, observed, y, inv_s,
-                   w_hat, s, d, z, logw, ll):
+def _advance_block(lo, hi, g, first, n_steps, p, trial_drift, W, D, z_first, e0, e1, observed, y,
+                   inv_s, w_hat, s, d, z, logw, ll):
     """One sample of :func:`filter_trial` for the particles ``lo`` to ``hi`` (one block), with
     the block's generator value ``g`` (:func:`core.random.seeded`): at the trial's first sample
-    (``first``) the reset of s, d, z and the drift of W_hat; then ``n_steps`` model steps (the
-    command law seeing the cursor error ``e0``, ``e1``); when ``observed``, the log weights
-    before normalisation into ``ll`` for the observation ``y`` (inverse innovation variances
-    ``inv_s``). Returns the block's largest of them (-inf when none, or not ``observed``).
+    (``first``) the reset of s, d, z and the drift of W_hat (SD ``trial_drift``); then
+    ``n_steps`` model steps with the parameters ``p`` (the command law seeing the cursor error
+    ``e0``, ``e1``); when ``observed``, the log weights before normalisation into ``ll`` for
+    the observation ``y`` (inverse innovation variances ``inv_s``). Returns the block's largest
+    of them (-inf when none, or not ``observed``).
 
     A function of its own, called once per block, so that the generator stays in registers
     through the block (numba's analysis of a parallel loop rejects the tuple value); the
@@ -326,19 +305,20 @@ def _advance_block(lo, hi, g, first, n_steps, c, W, D, sq_d, z_first, e0, e1, ob
     that the arrays do not overlap, so every store would order the loads after it. One core,
     x real time at N = 1000 / 2000: 273 / 136 with both in memory, 305 / 153 with the generator
     in registers, 325 / 158 with the particle's state in locals too (the same bits)."""
-    dt = c[_DT]
-    k_p = c[_K_P]
-    minus_eta = c[_MINUS_ETA]
-    mu = c[_MU]
-    minus_a = c[_MINUS_A]
-    minus_dt_gamma = c[_MINUS_DT_GAMMA]
-    c_q = c[_C_Q]
-    c_u0 = c[_C_U0]
+    dt = p[DT]  # the step's constants, hoisted out of the particle loop
+    sq_dt = np.sqrt(dt)
+    k_p = p[K_P]
+    minus_eta = -p[ETA]
+    mu = p[MU]
+    minus_a = -p[A]
+    minus_dt_gamma = -dt * p[GAMMA]
+    c_q = p[SIGMA_Q] * sq_dt
+    c_u0 = p[SIGMA_U] * sq_dt * 0.0  # the command noise term of synergy_step, with zero noise
     W00, W01, W02, W03 = W[0, 0], W[0, 1], W[0, 2], W[0, 3]
     W10, W11, W12, W13 = W[1, 0], W[1, 1], W[1, 2], W[1, 3]
     D0, D1, D2, D3 = D[0], D[1], D[2], D[3]
+    sq_d0, sq_d1, sq_d2, sq_d3 = np.sqrt(D0), np.sqrt(D1), np.sqrt(D2), np.sqrt(D3)
     if first:
-        drift = c[_DRIFT]
         for i in range(lo, hi):
             for j in range(4):
                 s[i, j] = 0.0
@@ -346,17 +326,17 @@ def _advance_block(lo, hi, g, first, n_steps, c, W, D, sq_d, z_first, e0, e1, ob
                 z[i, j] = z_first[j]
             for a in range(8):
                 x_n, g = normal_v(g)
-                w_hat[i, a // 4, a % 4] += drift * x_n
+                w_hat[i, a // 4, a % 4] += trial_drift * x_n
     for _ in range(n_steps):
         for i in range(lo, hi):
             x_n, g = normal_v(g)
-            nu0 = sq_d[0] * x_n
+            nu0 = sq_d0 * x_n
             x_n, g = normal_v(g)
-            nu1 = sq_d[1] * x_n
+            nu1 = sq_d1 * x_n
             x_n, g = normal_v(g)
-            nu2 = sq_d[2] * x_n
+            nu2 = sq_d2 * x_n
             x_n, g = normal_v(g)
-            nu3 = sq_d[3] * x_n
+            nu3 = sq_d3 * x_n
             # core.model.synergy_step without command noise and without the cursor update,
             # written out with its constants hoisted and the particle's state in locals: the
             # same operations in the same order
@@ -455,7 +435,6 @@ def _make_filter_trial(loop):
         T = z_obs.shape[0]
         n_blocks = block_count(n)
         dt = p[DT]
-        sq_d = np.sqrt(D)
         var_obs = np.empty(4)
         q_s = np.empty(4)  # command noise variance per step
         decay = np.empty(4)
@@ -478,7 +457,6 @@ def _make_filter_trial(loop):
         gain_z = np.zeros(4)
         gain_s = np.zeros(4)
         inv_s = np.zeros(4)
-        consts = step_constants(p, trial_drift)
         ll = np.empty(n)
         w_work = np.empty(n)  # the weights exp(logw) of _reweigh_block
         exp_bits = np.empty(n, dtype=np.int64)
@@ -528,7 +506,7 @@ def _make_filter_trial(loop):
             for b in loop(n_blocks):
                 lo, hi = block_bounds(b, n)
                 block_best[b] = _advance_block(lo, hi, seeded(sample_seed(sample, b)), k == 0, n_steps,
-                                               consts, W, D, sq_d, z_obs[0], e0, e1, observed,
+                                               p, trial_drift, W, D, z_obs[0], e0, e1, observed,
                                                z_obs[k], inv_s, w_hat, s, d, z, logw, ll)
             if k == 0:
                 continue
