@@ -27,12 +27,12 @@ from core.model import HMLParams
 
 #: The learnable HML parameters, in the order of HMLParams.as_array (and of /estimates/params_*).
 PARAM_NAMES = ("gamma", "eta", "mu", "k_P", "sigma_u", "sigma_q")
-#: The parameters learned by default: gamma alone. k_P trades off against the scale of W_hat
-#: (the command law's drive is eta k_P D W_hat^T (x_des - x)), so learning it lets the cloud
-#: explain a slow participant by a small gain instead of a poor W_hat, which ruins the FME;
-#: mu trades off against eta, and sigma_q acts only through the unobserved velocity filter d,
-#: i.e. through learning, where it trades off against gamma. Measured in docs/estimation.md.
-LEARNED = ("gamma",)
+#: The parameters learned by default: all six. The command law cannot tell (eta, W_hat, k_P, mu)
+#: from (c eta, W_hat / sqrt c, k_P / sqrt c, mu / c) (the gauge); only learning, whose fixed point
+#: is W itself, can. So the kernel moves each particle's W_hat with its eta (coadapt_kernels), and
+#: then eta, mu and k_P can be learned without a wrong one ruining the FME. Measured in
+#: docs/estimation.md.
+LEARNED = PARAM_NAMES
 _TINY = 1e-300  #: a parameter of value 0 is held as log(1e-300)
 
 

@@ -134,6 +134,27 @@ def liu_west_move(theta_old, idx, mean, chol, shrink, state, theta_new):
 
 
 @njit(cache=True, nogil=True)
+def gauge_mean(w_hat, pe, weights, mean):
+    """Weighted mean (8) of sqrt(eta_i) W_hat_i over the finite particles (NaN if none): the
+    part of W_hat the command law sees, the same for every point of a particle's gauge."""
+    total = 0.0
+    for a in range(8):
+        mean[a] = 0.0
+    for i in range(w_hat.shape[0]):
+        ok = weights[i] > 0.0
+        for a in range(8):
+            ok = ok and np.isfinite(w_hat[i, a // 4, a % 4])
+        if not ok:
+            continue
+        total += weights[i]
+        r = math.sqrt(pe[i, ETA])
+        for a in range(8):
+            mean[a] += weights[i] * r * w_hat[i, a // 4, a % 4]
+    for a in range(8):
+        mean[a] = mean[a] / total if total > 0.0 else np.nan
+
+
+@njit(cache=True, nogil=True)
 def natural_params(theta, fixed, pe):
     """Per-particle packed parameters ``pe`` (N x 8): exp(theta) for the six learnable ones,
     ``fixed[6:8]`` (a, dt) after them."""
@@ -171,6 +192,12 @@ def _resample(st, logw, weights, idx, work, state, rough_h, rough_floor, shrink,
     pzs[:] = pzs_new
     pss[:] = pss_new
     liu_west_move(theta, idx, mean6, chol6, shrink, state, theta_new)
+    for jn in range(n):
+        # along the gauge the command law cannot see (eta -> c eta with W_hat -> W_hat / sqrt c,
+        # k_P -> k_P / sqrt c, mu -> mu / c), W_hat follows the move of eta
+        gauge = math.exp(0.5 * (theta[idx[jn], ETA] - theta_new[jn, ETA]))
+        for a in range(8):
+            w_hat[jn, a // 4, a % 4] *= gauge
     for jn in range(n):
         for a in range(N_THETA):
             theta[jn, a] = theta_new[jn, a]
@@ -240,7 +267,8 @@ def coadapt_trial(fixed, W, D, sigma_rad, nu, z_obs, x_obs, steps, target, w_hat
     min_ess = np.inf
     g_bar = np.zeros(4)
     normalized_weights(logw, weights)
-    if weighted_w_stats(w_hat, weights, mean8, std8):
+    gauge_mean(w_hat, pe, weights, mean8)
+    if np.all(np.isfinite(mean8)):
         for j in range(4):
             g_bar[j] = mean8[j] * mean8[j] + mean8[4 + j] * mean8[4 + j]
     for k in range(T):
@@ -267,7 +295,7 @@ def coadapt_trial(fixed, W, D, sigma_rad, nu, z_obs, x_obs, steps, target, w_hat
                     for j in range(4):
                         z[i, j] += dt * s[i, j]
                     for j in range(4):
-                        dec = 1.0 - dt * p[ETA] * (p[MU] + D[j] * g_bar[j])
+                        dec = 1.0 - dt * (p[ETA] * p[MU] + D[j] * g_bar[j])
                         if not (dec >= 0.0):
                             dec = 0.0
                         dec = min(dec, 1.0)

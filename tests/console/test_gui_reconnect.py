@@ -87,7 +87,8 @@ def test_after_a_reconnect_the_session_runs_or_stays_paused_with_a_working_resum
     kinds, times = list(events["kind"]), np.asarray(events["t"])
     lost = [times[i] for i, k in enumerate(kinds) if k == "disconnect"]
     back = [times[i] for i, k in enumerate(kinds) if k == "reconnect"]
-    assert len(lost) == len(back) == 2
+    told = list(zip(times, kinds, events["message"]))  # printed if it fails: which one came extra
+    assert len(lost) == len(back) == 2, (told, fake.events)
     # each reconnect is stamped after its disconnect (the test waited for the GUI in between,
     # at least one 16 ms display refresh), and before the next disconnect
     assert all(b > a + 0.01 for a, b in zip(lost, back))

@@ -12,9 +12,11 @@ from scipy import stats
 from core.errors import EstimatorError
 from core.filter import FilterSettings, ParticleFilter
 from core.filter.coadapt import PARAM_NAMES, CoadaptSettings, CoadaptiveFilter, ParamPrior
-from core.filter.coadapt_kernels import cholesky_psd, liu_west_move, student_t_logpdf, weighted_theta_stats
+from core.filter import coadapt_kernels
+from core.filter.coadapt_kernels import (cholesky_psd, liu_west_move, natural_params, student_t_logpdf,
+                                          weighted_theta_stats)
 from core.filter.kernels import systematic_indices
-from core.model import HMLParams
+from core.model import HMLParams, synergy_step
 from core.random import seed_state
 from tests.core.test_filter import PARAMS, W_HAT0, simulated_session
 
@@ -89,6 +91,57 @@ def test_liu_west_move_keeps_the_weighted_clouds_mean_and_covariance():
     assert np.mean(new[:, 0] == theta[idx, 0]) == 0, "the move refreshes every learned value"
     shrunk_only = shrink * theta[idx] + (1 - shrink) * m_want
     assert np.var(shrunk_only[:, 0]) < 0.95 * c_want[0, 0]
+
+
+def test_the_command_law_cannot_see_the_gauge_only_learning_can():
+    """(eta, W_hat, k_P, mu) and (c eta, W_hat / sqrt c, k_P / sqrt c, mu / c) move the cursor
+    identically (the same noise, 300 steps); with learning on, the two part: only learning,
+    whose fixed point is W itself, tells them apart."""
+    rng = np.random.default_rng(8)
+    W = rng.standard_normal((2, 4))
+    D = np.array([1.3, 0.8, 0.5, 0.2])
+    w0 = 0.4 * W + 0.1 * rng.standard_normal((2, 4))
+    noise = rng.standard_normal((300, 2, 4)) * np.sqrt(D)
+    c = 2.7
+
+    def run(gamma, scale):
+        p = np.array([gamma, 2.0 * scale, 3.0 / scale, 1.5 / np.sqrt(scale), 1.0, 0.3, 10.0, 0.01])
+        x, w_hat, d, s = np.zeros(2), w0 / np.sqrt(scale), np.zeros(4), np.zeros(4)
+        path = []
+        for k in range(300):
+            synergy_step(p, W, D, x, w_hat, d, s, np.array([0.5, -0.3]), noise[k, 0], noise[k, 1])
+            path.append(np.concatenate([x, s]))
+        return np.array(path)
+
+    np.testing.assert_allclose(run(0.0, c), run(0.0, 1.0), rtol=1e-9, atol=1e-12)
+    assert np.max(np.abs(run(0.5, c) - run(0.5, 1.0))) > 1e-4
+
+
+def test_a_resampling_moves_w_hat_along_the_gauge_with_eta():
+    """After a resampling without roughening, every particle's sqrt(eta) W_hat (what the
+    command law sees) is its ancestor's, while eta itself took its Liu-West move."""
+    rng = np.random.default_rng(2)
+    n = 400
+    w_hat = rng.standard_normal((n, 2, 4))
+    theta = np.log(WRONG.as_array()[:6]) + rng.standard_normal((n, 6)) * [1.0, 0.5, 0.3, 0.3, 0.2, 0.5]
+    logw = rng.standard_normal(n)
+    fixed = WRONG.as_array()
+    pe = np.empty((n, 8))
+    natural_params(theta, fixed, pe)
+    old_w, old_theta = w_hat.copy(), theta.copy()
+    cols = [np.zeros((n, 4)) for _ in range(6)]
+    st = (w_hat, *cols, theta, pe)
+    work = (*(np.empty_like(a) for a in (w_hat, *cols, theta)), np.empty(8), np.empty(8), np.empty(6),
+            np.empty((6, 6)), np.empty((6, 6)))
+    idx = np.empty(n, dtype=np.int64)
+    state = np.empty(4, dtype=np.uint64)
+    seed_state(4, state)
+    coadapt_kernels._resample(st, logw, np.empty(n), idx, work, state, 0.0, 0.0, 0.9, np.zeros(6), fixed)
+    eta = coadapt_kernels.ETA
+    np.testing.assert_allclose(np.sqrt(pe[:, eta])[:, None, None] * w_hat,
+                               np.sqrt(np.exp(old_theta[idx, eta]))[:, None, None] * old_w[idx], rtol=1e-12)
+    assert np.all(theta[:, eta] != old_theta[idx, eta]), "eta took its move"
+    np.testing.assert_allclose(pe[:, eta], np.exp(theta[:, eta]), rtol=1e-15)
 
 
 @pytest.fixture(scope="module")
@@ -173,10 +226,13 @@ def test_spikes_and_dropouts_do_not_collapse_the_cloud(session):
         dirty.append((t, q, x, target))
     fme = lambda ests: np.array([e.fme_mean for e in ests])  # noqa: E731
     err_robust, err_gauss = [], []
+    # the likelihood is under test, not what is learned: gamma alone, so that the first trials'
+    # estimates do not move with the other parameters' learning
+    t, gaussian = CoadaptSettings(learn=("gamma",)), CoadaptSettings(learn=("gamma",), outlier_dof=np.inf)
     for seed in range(1, 6):  # one run's error is a random number: the median of five is judged
-        _, ref = run(session, trials=20, seed=seed)
-        _, robust = run(session, trials=20, data=dirty, seed=seed)
-        _, gauss = run(session, trials=20, data=dirty, seed=seed, coadapt=CoadaptSettings(outlier_dof=np.inf))
+        _, ref = run(session, trials=20, seed=seed, coadapt=t)
+        _, robust = run(session, trials=20, data=dirty, seed=seed, coadapt=t)
+        _, gauss = run(session, trials=20, data=dirty, seed=seed, coadapt=gaussian)
         err_robust.append(np.sqrt(np.mean((fme(robust) - truth[:20]) ** 2)))
         err_gauss.append(np.sqrt(np.mean((fme(gauss) - truth[:20]) ** 2)))
         assert np.max(np.abs(fme(robust) - fme(ref))) < 0.1
