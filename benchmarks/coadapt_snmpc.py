@@ -3,10 +3,10 @@ co-adapted filter's belief (parameters and W_hat drawn jointly) against the fixe
 
 The participant is a published fit (`kamboj2024-sNN`) or `default`; the planner starts from the
 population either way: the fixed filter (and so SNMPC) assumes the mean of the six fits, the
-co-adapted filter learns gamma from the population prior and SNMPC rolls every Monte Carlo
-sample out with its particle's own parameters. Same seeds for both. Printed per participant
-and seed: the trial at which the true FME first falls below --threshold (or "not reached") and
-the final true FME.
+co-adapted filter learns the parameters of the `[estimator]` defaults from the population prior
+and SNMPC rolls every Monte Carlo sample out with its particle's own parameters. Same seeds for
+both. Printed per participant and seed: the trial at which the true FME first falls below
+--threshold (or "not reached") and the final true FME.
 
     python benchmarks/coadapt_snmpc.py [--presets default,kamboj2024-s04] [--seeds 2]
         [--trials 480] [--threshold 0.3] [--particles 500] [--horizon 3]

@@ -25,7 +25,8 @@ from scipy import stats
 from core.filter import FilterSettings, ParticleFilter
 from core.filter.coadapt import PARAM_NAMES, CoadaptSettings, CoadaptiveFilter
 from core.game import reach_error
-from sessions.estimation import POPULATION, population_prior
+from sessions.config import POPULATION
+from sessions.estimation import population_prior
 from sessions.resources import load_preset
 
 from filter_accuracy import mean_model  # noqa: E402  (benchmarks/ is on sys.path)

@@ -73,12 +73,16 @@ class CoadaptSettings:
     a = (3 delta - 1) / (2 delta) (1: no move); spread_floor: smallest SD of a learned log
     parameter the move scales from (log units, >= 0), so a cloud whose weight fell on one
     particle can spread again; outlier_dof: degrees of freedom nu of the Student-t likelihood
-    (> 0; inf: Gaussian)."""
+    (> 0; inf: Gaussian); expected_learning: W_hat learns from the expected d d^T (the particle's
+    noise-free d plus the variance the perceptual noise adds, module coadapt_kernels) instead of
+    from a private noise draw per particle, which the weights would punish as W_hat jitter
+    (False: the fixed filter's noisy learning, for comparison)."""
 
     learn: tuple = LEARNED
     discount: float = 0.9
     spread_floor: float = 0.02
     outlier_dof: float = 4.0
+    expected_learning: bool = True
 
     def __post_init__(self):
         unknown = [p for p in self.learn if p not in PARAM_NAMES]
@@ -153,7 +157,7 @@ class CoadaptiveFilter(ParticleFilter):
             self._p, self.W, self.D, st.sigma_rad, float(co.outlier_dof), z_obs, x, steps,
             np.asarray(target, dtype=float), w_hat, theta, logw, np.uint64(trial_seed(self.seed, trial)),
             st.trial_drift, st.resample_below * st.n_particles, st.roughening, st.roughening_floor,
-            co.shrink, co.floors(), st.reseed_std, self.w_hat0.reshape(8))
+            co.shrink, co.floors(), st.reseed_std, self.w_hat0.reshape(8), co.expected_learning)
         est = self._summarise(trial, w_hat, logw, (ess_of(logw), n_res, n_rec, n_miss, min_ess),
                               theta, n_out)
         with self._lock:

@@ -8,11 +8,12 @@ differences:
   sigma_u, sigma_q] (natural values in ``pe[i]``, packed as :meth:`core.model.HMLParams.as_array`),
   so its command law, learning rule and noise are its own;
 - the Kalman covariance of ``(z_j, s_j)`` is per particle (``pzz``, ``pzs``, ``pss``, N x 4): its
-  decay ``1 - dt eta_i (mu_i + D_j G_jj)`` and command noise ``sigma_u,i^2 dt D_j`` depend on the
+  decay ``1 - dt (eta_i mu_i + D_j G_jj)`` and command noise ``sigma_u,i^2 dt D_j`` depend on the
   particle's parameters, and the predictive densities of particles with different covariances
-  are compared with their log determinants. ``G = W_bar^T W_bar`` is the cloud's mean W_hat at
-  the trial start, as in the fixed filter, so that the diagonal approximation of the covariance
-  (the cross-synergy coupling left out) does not make the weights prefer one W_hat over another
+  are compared with their log determinants. ``G = W_bar^T W_bar`` with ``W_bar`` the cloud's mean
+  of ``sqrt(eta_i) W_hat_i`` at the trial start (the fixed filter's ``eta G`` of its mean W_hat
+  when eta has no spread), so that the diagonal approximation of the covariance (the
+  cross-synergy coupling left out) does not make the weights prefer one W_hat over another
   for its predicted variance;
 - the observation is heavy-tailed: the innovation ``r = z_obs - z[i]`` is weighted by a
   multivariate Student-t density with ``nu`` degrees of freedom and the particle's predictive
@@ -20,6 +21,21 @@ differences:
   noise by ``(nu + r^T S^-1 r) / (nu + 4)`` (the weight of t-distributed noise in its
   scale-mixture form, Roth, Ozkan & Gustafsson 2013), so a glove spike neither collapses the
   cloud nor drags its means. ``nu = inf`` is the Gaussian likelihood of the fixed filter.
+
+Two changes keep the cloud from learning the wrong parameters for reasons that are not the
+participant's:
+
+- the gauge: the command law cannot tell ``(eta, W_hat, k_P, mu)`` from ``(c eta, W_hat / sqrt c,
+  k_P / sqrt c, mu / c)``; only learning can. So W_hat follows each Liu-West move of eta
+  (``W_hat <- W_hat sqrt(eta_old / eta_new)``), the trial drift is a step of the same size in
+  ``sqrt(eta) W_hat`` for every particle, and ``G`` is taken from the cloud's mean of
+  ``sqrt(eta_i) W_hat_i`` with the decay ``1 - dt (eta_i mu_i + D_j G_jj)``;
+- expected learning (``expected``): each particle's d runs without its perceptual noise, and
+  W_hat learns from ``E[d d^T] = d d^T + diag(sigma_q^2 D_j c)``, the noise ``e`` of d
+  (``e' = -a e + sigma_q Phi xi``, 0 at the trial start) having variance ``sigma_q^2 D_j c`` with
+  ``c = (1 - (1 - 2 a dt)^n) / (2 a)`` after n Euler steps. A private noise draw per particle
+  made W_hat jitter, and the weights punished that jitter, driving gamma and sigma_q to 0
+  within two trials.
 
 Static parameters in a particle filter degenerate: resampling only ever removes values. At
 every resampling the parameters take a Liu-West kernel move (Liu & West 2001): new particle j
@@ -32,7 +48,8 @@ roughening and per-trial drift.
 Randomness: the fixed filter's streams (:mod:`core.filter.kernels`): at sample k, block b of
 :data:`~core.filter.kernels.BLOCK` particles draws from the stream seeded
 ``sample_seed(sample_seed(seed, k), b)`` the trial's drift of W_hat at sample 0 (8 per
-particle) and per model step the perceptual noise of d (4 per particle); the sample's own
+particle) and, without expected learning, per model step the perceptual noise of d (4 per
+particle); the sample's own
 stream ``sample_seed(seed, k)`` gives the re-seed draws when the cloud degenerated (N x 8),
 and when resampling the uniform, the roughening draws (N x 8) and the Liu-West draws (N x 6).
 """
@@ -45,7 +62,7 @@ from numba import njit
 
 from core.filter.kernels import (block_bounds, block_count, ess_of, normalized_weights, resample_cloud, sample_seed,
                                  weighted_w_stats)
-from core.model import A, DT, ETA, MU, SIGMA_U, synergy_step
+from core.model import A, DT, ETA, GAMMA, MU, SIGMA_Q, SIGMA_U, synergy_step
 from core.random import normal, seed_state
 
 #: The learnable parameters, in the order of ``theta`` (the first six of HMLParams.as_array).
@@ -207,7 +224,7 @@ def _resample(st, logw, weights, idx, work, state, rough_h, rough_floor, shrink,
 @njit(cache=True, nogil=True)
 def coadapt_trial(fixed, W, D, sigma_rad, nu, z_obs, x_obs, steps, target, w_hat, theta, logw,
                   seed, trial_drift, resample_below, rough_h, rough_floor, shrink, theta_floor,
-                  reseed_std, fallback_mean):
+                  reseed_std, fallback_mean, expected):
     """Run the co-adapted filter over one trial's samples, in place on ``w_hat`` (N x 2 x 4),
     ``theta`` (N x 6, log parameters) and ``logw`` (N). ``fixed`` (8) supplies a and dt.
 
@@ -224,7 +241,8 @@ def coadapt_trial(fixed, W, D, sigma_rad, nu, z_obs, x_obs, steps, target, w_hat
     least ``theta_floor^2`` per parameter (6, log units; 0 for a parameter not learned), so that
     a cloud whose weights fell on one particle in one step can still spread again. After the
     last sample, particles whose W_hat is not finite (parameters the Euler step cannot
-    integrate) are resampled away.
+    integrate) are resampled away. ``expected``: learning from the expected d d^T (module
+    docstring); False gives the fixed filter's noisy learning.
 
     Returns ``(n_resampled, n_recovered, n_missing, min_ess, n_outliers)``; an outlier is an
     observation whose inflation factor, weighted over the cloud, exceeds 10.
@@ -265,6 +283,12 @@ def coadapt_trial(fixed, W, D, sigma_rad, nu, z_obs, x_obs, steps, target, w_hat
     n_miss = 0
     n_out = 0
     min_ess = np.inf
+    # expected learning: the noise part e of d (e' = -a e + sigma_q Phi xi, e = 0 at the trial
+    # start) has E[e_j^2] = sigma_q^2 D_j c_q after n Euler steps, c_q = (1 - (1 - 2 a dt)^n) / (2 a)
+    c_q = 0.0
+    c_blk = 0.0
+    decay_q = 1.0 - 2.0 * fixed[A] * dt
+    inc = np.empty((2, 4))
     g_bar = np.zeros(4)
     normalized_weights(logw, weights)
     gauge_mean(w_hat, pe, weights, mean8)
@@ -278,20 +302,31 @@ def coadapt_trial(fixed, W, D, sigma_rad, nu, z_obs, x_obs, steps, target, w_hat
         for b in range(block_count(n)):
             seed_state(sample_seed(sample, b), rng)  # the block's stream, as in the fixed filter
             lo, hi = block_bounds(b, n)
+            c_blk = c_q  # every block steps through the same sample
             if k == 0:
                 for i in range(lo, hi):
                     for j in range(4):
                         z[i, j] = z_obs[0, j] if np.isfinite(z_obs[0, j]) else 0.0
                         pzz[i, j] = var_obs[j]
+                    # the same step of sqrt(eta) W_hat (what the command law sees) at every
+                    # point of a gauge: a step of W_hat alone would penalise the larger etas
+                    drift = trial_drift * math.sqrt(fixed[ETA] / pe[i, ETA])
                     for a in range(8):
-                        w_hat[i, a // 4, a % 4] += trial_drift * normal(rng)
+                        w_hat[i, a // 4, a % 4] += drift * normal(rng)
             for _ in range(steps[k]):
                 for i in range(lo, hi):
                     p = pe[i]
                     x_tmp[0] = x_obs[kk, 0]  # synergy_step advances its cursor argument
                     x_tmp[1] = x_obs[kk, 1]
-                    for j in range(4):
-                        nu_q[j] = sq_d[j] * normal(rng)
+                    if expected:  # d without its noise; the noise's part of d d^T is var_q
+                        var_q = p[SIGMA_Q] * p[SIGMA_Q] * c_blk
+                        for j in range(4):
+                            nu_q[j] = 0.0
+                            for r in range(2):
+                                inc[r, j] = -dt * p[GAMMA] * (w_hat[i, r, j] - W[r, j]) * var_q * D[j]
+                    else:
+                        for j in range(4):
+                            nu_q[j] = sq_d[j] * normal(rng)
                     for j in range(4):
                         z[i, j] += dt * s[i, j]
                     for j in range(4):
@@ -306,6 +341,12 @@ def coadapt_trial(fixed, W, D, sigma_rad, nu, z_obs, x_obs, steps, target, w_hat
                         pzz[i, j] = a_zz
                         pzs[i, j] = a_zs
                     synergy_step(p, W, D, x_tmp, w_hat[i], d[i], s[i], target, zero4, nu_q)
+                    if expected:
+                        for r in range(2):
+                            for j in range(4):
+                                w_hat[i, r, j] += inc[r, j]
+                c_blk = c_blk * decay_q + dt
+        c_q = c_blk
         if k == 0:
             continue
         y = z_obs[k]

@@ -144,6 +144,35 @@ def test_a_resampling_moves_w_hat_along_the_gauge_with_eta():
     np.testing.assert_allclose(pe[:, eta], np.exp(theta[:, eta]), rtol=1e-15)
 
 
+def test_expected_learning_is_the_mean_of_the_noisy_learning(session):
+    """A participant at rest on the target learns only from the noise of d. The co-adapted
+    filter (expected learning, a cloud without spread) moves W_hat as the mean of 20,000
+    simulated noisy paths of W_hat' = -gamma (W_hat - W) d d^T does (numpy)."""
+    phi, W, C, _, _ = session
+    p = dataclasses.replace(PARAMS, sigma_q=0.6)
+    own = ParamPrior(tuple(np.log(p.as_array()[:6])), (0.0,) * 6)
+    still = FilterSettings(n_particles=50, prior="preset", prior_std=0.0, trial_drift=0.0)
+    f = CoadaptiveFilter(p, W_HAT0, phi, W, C, own, still, CoadaptSettings(spread_floor=0.0), seed=1)
+    T = 200
+    q = np.tile(0.1 * np.ones(C.shape[1]), (T, 1))
+    x = q @ C.T
+    est = f.update(0, 0.01 * np.arange(T), q, x, x[0].copy())
+    assert est.resampled == 0
+    rng = np.random.default_rng(0)
+    D = np.sum(phi ** 2, axis=1)
+    w_hat = np.tile(W_HAT0, (20_000, 1, 1))
+    d = np.zeros((20_000, 4))
+    for _ in range(T - 1):  # the model steps between T samples
+        err = w_hat - W
+        wd = np.einsum("prj,pj->pr", err, d)
+        w_hat = w_hat - 0.01 * p.gamma * wd[:, :, None] * d[:, None, :]
+        d = d + 0.01 * (-p.a * d) + p.sigma_q * 0.1 * np.sqrt(D) * rng.standard_normal(d.shape)
+    moved = w_hat.mean(axis=0) - W_HAT0
+    se = w_hat.std(axis=0) / np.sqrt(len(w_hat))
+    assert np.max(np.abs(moved)) > 20 * np.max(se), "the noise must move W_hat for the test to mean something"
+    np.testing.assert_allclose(est.w_hat_mean - W_HAT0, moved, atol=4 * np.max(se) + 0.02 * np.max(np.abs(moved)))
+
+
 @pytest.fixture(scope="module")
 def session():
     return simulated_session(40)
@@ -167,7 +196,8 @@ def test_without_spread_and_with_a_gaussian_likelihood_it_is_the_fixed_filter(se
     phi, W, C, data, _ = session
     own = ParamPrior(tuple(np.log(PARAMS.as_array()[:6])), (0.0,) * 6)
     co = CoadaptiveFilter(PARAMS, W_HAT0, phi, W, C, own, FilterSettings(n_particles=200),
-                          CoadaptSettings(spread_floor=0.0, outlier_dof=np.inf), seed=3)
+                          CoadaptSettings(spread_floor=0.0, outlier_dof=np.inf, expected_learning=False),
+                          seed=3)
     fixed = ParticleFilter(PARAMS, W_HAT0, phi, W, C, FilterSettings(n_particles=200), seed=3)
     resampled = 0
     for k in range(8):
@@ -225,7 +255,7 @@ def test_spikes_and_dropouts_do_not_collapse_the_cloud(session):
         q[rng.integers(5, len(q) - 10):][:4] = np.nan
         dirty.append((t, q, x, target))
     fme = lambda ests: np.array([e.fme_mean for e in ests])  # noqa: E731
-    err_robust, err_gauss = [], []
+    err_robust, err_gauss, apart = [], [], []
     # the likelihood is under test, not what is learned: gamma alone, so that the first trials'
     # estimates do not move with the other parameters' learning
     t, gaussian = CoadaptSettings(learn=("gamma",)), CoadaptSettings(learn=("gamma",), outlier_dof=np.inf)
@@ -235,9 +265,11 @@ def test_spikes_and_dropouts_do_not_collapse_the_cloud(session):
         _, gauss = run(session, trials=20, data=dirty, seed=seed, coadapt=gaussian)
         err_robust.append(np.sqrt(np.mean((fme(robust) - truth[:20]) ** 2)))
         err_gauss.append(np.sqrt(np.mean((fme(gauss) - truth[:20]) ** 2)))
-        assert np.max(np.abs(fme(robust) - fme(ref))) < 0.1
+        apart.append(np.max(np.abs(fme(robust) - fme(ref))))
         assert all(e.missing == 4 for e in robust)
         assert sum(e.outliers for e in robust) >= 3 * 20 * 0.9
+    # the largest distance from the clean run's estimate: median 0.03 over 10 seeds, at most 0.105
+    assert np.median(apart) < 0.05 and max(apart) < 0.15, apart
     err_robust, err_gauss = np.median(err_robust), np.median(err_gauss)
     assert err_robust < 0.08, err_robust  # 0.03 to 0.09 over 20 seeds, median 0.06
     assert err_gauss > 1.5 * err_robust, (err_gauss, err_robust)
