@@ -170,7 +170,8 @@ def test_expected_learning_is_the_mean_of_the_noisy_learning(session):
     moved = w_hat.mean(axis=0) - W_HAT0
     se = w_hat.std(axis=0) / np.sqrt(len(w_hat))
     assert np.max(np.abs(moved)) > 20 * np.max(se), "the noise must move W_hat for the test to mean something"
-    np.testing.assert_allclose(est.w_hat_mean - W_HAT0, moved, atol=4 * np.max(se) + 0.02 * np.max(np.abs(moved)))
+    tolerance = 4 * np.max(se) + 0.02 * np.max(np.abs(moved))  # Monte Carlo error; gamma^2 terms
+    np.testing.assert_allclose(est.w_hat_mean - W_HAT0, moved, atol=tolerance)
 
 
 @pytest.fixture(scope="module")
