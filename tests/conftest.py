@@ -4,6 +4,7 @@ from __future__ import annotations
 import contextlib
 import os
 import shutil
+import signal
 import subprocess
 from pathlib import Path
 
@@ -32,6 +33,12 @@ def git_status() -> str | None:
 
 def pytest_sessionstart(session):
     session.config.stash[GIT_STATUS] = git_status()
+    # A suite started as a background job of a non-interactive shell inherits SIGINT ignored, and
+    # so would every subprocess it starts (an ignored signal survives exec): the tests that stop
+    # a command with Ctrl-C would hang. Python's own handler is not inherited; the children get
+    # the default action and install their KeyboardInterrupt as usual.
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def pytest_sessionfinish(session, exitstatus):
