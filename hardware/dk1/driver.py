@@ -16,8 +16,9 @@ What it does, in order:
    taken right after the read that delivered its last byte, and queues it; optionally every
    byte in and out is recorded with its time stamp (``record_path``, see
    :mod:`hardware.dk1.recording`);
-5. a watchdog: no sensor packet for ``watchdog_s`` (2 s, the vendor's figure) or a failing
-   port marks the glove lost; ``read`` first hands out every frame that arrived before, then
+5. a watchdog: no sensor packet for ``watchdog_s`` (2 s, the vendor's figure; for the first
+   packet after the data start the longer of that and ``probe_timeout``) or a failing port
+   marks the glove lost; ``read`` first hands out every frame that arrived before, then
    raises :class:`hardware.source.GloveDisconnected`; ``reconnect`` retries with exponential
    back-off.
 """
@@ -305,8 +306,18 @@ class DK1Source(GloveSource):
         except Empty:
             return ""
 
-    def _start_data(self) -> None:
+    def _arm_watchdog(self) -> None:
+        """Arm the watchdog as the data start (see :meth:`_silence_allowed`)."""
         self._armed_at = time.monotonic()
+
+    def _silence_allowed(self, last_packet: float, armed: float) -> float:
+        """Seconds without a packet before the glove counts as lost: the first packet after
+        the data start may take the longer of ``probe_timeout`` and ``watchdog_s`` (a glove
+        starting its stream, a busy machine), every later gap ``watchdog_s``."""
+        return self.watchdog_s if last_packet >= armed else max(self.watchdog_s, self.probe_timeout)
+
+    def _start_data(self) -> None:
+        self._arm_watchdog()
         if self.mode == "poll":
             self._polling = True
             self.mode_in_use = "poll"
@@ -315,7 +326,7 @@ class DK1Source(GloveSource):
         self.mode_in_use = "stream"
         if self.mode == "auto" and not self._first_packet.wait(self.probe_timeout):
             self._send(CMD_STREAM_OFF)
-            self._armed_at = time.monotonic()
+            self._arm_watchdog()
             self._polling = True
             self.mode_in_use = "poll"
 
@@ -380,10 +391,11 @@ class DK1Source(GloveSource):
                 if self._deliver(chunk, now):
                     last_packet = now
             armed = self._armed_at
-            if armed is not None and now - max(last_packet, armed) > self.watchdog_s:
-                self._lost(f"no packet from the DK1 on {self.device_path} for "
-                           f"{self.watchdog_s:g} s")
-                return
+            if armed is not None:
+                allowed = self._silence_allowed(last_packet, armed)
+                if now - max(last_packet, armed) > allowed:
+                    self._lost(f"no packet from the DK1 on {self.device_path} for {allowed:g} s")
+                    return
 
     def _deliver(self, chunk: bytes, now: float) -> bool:
         """Frame, parse and queue ``chunk`` read at ``now``; True if it held a packet."""

@@ -140,6 +140,34 @@ def test_watchdog_declares_a_silent_glove_lost_and_it_comes_back():
             source.stop()
 
 
+def test_the_first_packet_may_take_the_probe_time_later_gaps_only_the_watchdog():
+    """A glove that answered the probe but never streams (a poll-only firmware asked to
+    stream) is lost after probe_timeout (0.8 s), not after the shorter watchdog (0.2 s): the
+    start of a stream is not a loss. Once packets flow, a stall is lost after the watchdog."""
+    with FakeDK1(streaming=False) as fake:
+        source = DK1Source(fake.path, mode="stream", watchdog_s=0.2, probe_timeout=0.8)
+        source.start()
+        started = time.monotonic()
+        try:
+            with pytest.raises(GloveDisconnected, match="no packet"):
+                source.read(5.0)
+            assert time.monotonic() - started >= 0.8 - 0.02
+        finally:
+            source.stop()
+    with FakeDK1(rate_hz=200.0) as fake:
+        source = DK1Source(fake.path, mode="stream", watchdog_s=0.2, probe_timeout=0.8)
+        source.start()
+        try:
+            last = source.read(2.0)
+            fake.stall(2.0)
+            with pytest.raises(GloveDisconnected, match="no packet .* for 0.2 s"):
+                while True:
+                    last = source.read(5.0)
+            assert time.monotonic() - last.t < 0.2 + 0.3
+        finally:
+            source.stop()
+
+
 def test_auto_mode_falls_back_to_polling():
     with FakeDK1(streaming=False, keep_log=True) as fake:
         source = DK1Source(fake.path, mode="auto", probe_timeout=0.3, poll_hz=100.0)
