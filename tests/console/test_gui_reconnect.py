@@ -32,7 +32,11 @@ def test_after_a_reconnect_the_session_runs_or_stays_paused_with_a_working_resum
         return library[asked["posture"]] + 0.004 * rng.standard_normal(20)
 
     with FakeDK1(hand) as fake:
-        config = dk1_config(tmp_path / "dk1.toml", fake.path, trials=1000, watchdog_s=0.3)
+        # the watchdog must outlast the fake's unplugging, which first waits up to 1 s for the
+        # driver to read what was sent: a shorter one (0.3 s) could fire during that wait on a
+        # busy machine and count one unplugging twice. The unplugging itself is seen at once
+        # (the port fails).
+        config = dk1_config(tmp_path / "dk1.toml", fake.path, trials=1000, watchdog_s=2.0)
         out = tmp_path / "P072-reconnect.h5"
         set_up(qtbot, window, config, out, pseudonym="P072")
         qtbot.mouseClick(window.setup.start, Qt.LeftButton)
@@ -87,8 +91,8 @@ def test_after_a_reconnect_the_session_runs_or_stays_paused_with_a_working_resum
     kinds, times = list(events["kind"]), np.asarray(events["t"])
     lost = [times[i] for i, k in enumerate(kinds) if k == "disconnect"]
     back = [times[i] for i, k in enumerate(kinds) if k == "reconnect"]
-    told = list(zip(times, kinds, events["message"]))  # printed if it fails: which one came extra
-    assert len(lost) == len(back) == 2, (told, fake.events)
+    told = "\n".join(f"{t:.3f} {k}: {m}" for t, k, m in zip(times, kinds, events["message"]))
+    assert len(lost) == len(back) == 2, f"session events:\n{told}\nthe fake's: {fake.events}"
     # each reconnect is stamped after its disconnect (the test waited for the GUI in between,
     # at least one 16 ms display refresh), and before the next disconnect
     assert all(b > a + 0.01 for a, b in zip(lost, back))
