@@ -60,8 +60,8 @@ import math
 import numpy as np
 from numba import njit
 
-from core.filter.kernels import (block_bounds, block_count, ess_of, normalized_weights, resample_cloud, sample_seed,
-                                 weighted_w_stats)
+from core.filter.kernels import (block_bounds, block_count, counted, ess_of, normalized_weights, resample_cloud,
+                                 sample_seed, weighted_w_stats)
 from core.model import A, DT, ETA, GAMMA, MU, SIGMA_Q, SIGMA_U, synergy_step
 from core.random import normal, seed_state
 
@@ -158,10 +158,7 @@ def gauge_mean(w_hat, pe, weights, mean):
     for a in range(8):
         mean[a] = 0.0
     for i in range(w_hat.shape[0]):
-        ok = weights[i] > 0.0
-        for a in range(8):
-            ok = ok and np.isfinite(w_hat[i, a // 4, a % 4])
-        if not ok:
+        if not counted(w_hat, weights[i], i):
             continue
         total += weights[i]
         r = math.sqrt(pe[i, ETA])
@@ -321,7 +318,6 @@ def coadapt_trial(fixed, W, D, sigma_rad, nu, z_obs, x_obs, steps, target, w_hat
                     if expected:  # d without its noise; the noise's part of d d^T is var_q
                         var_q = p[SIGMA_Q] * p[SIGMA_Q] * c_blk
                         for j in range(4):
-                            nu_q[j] = 0.0
                             for r in range(2):
                                 inc[r, j] = -dt * p[GAMMA] * (w_hat[i, r, j] - W[r, j]) * var_q * D[j]
                     else:
@@ -340,7 +336,8 @@ def coadapt_trial(fixed, W, D, sigma_rad, nu, z_obs, x_obs, steps, target, w_hat
                         pss[i, j] = dec * dec * pss[i, j] + p[SIGMA_U] * p[SIGMA_U] * dt * D[j]
                         pzz[i, j] = a_zz
                         pzs[i, j] = a_zs
-                    synergy_step(p, W, D, x_tmp, w_hat[i], d[i], s[i], target, zero4, nu_q)
+                    synergy_step(p, W, D, x_tmp, w_hat[i], d[i], s[i], target, zero4,
+                                 zero4 if expected else nu_q)
                     if expected:
                         for r in range(2):
                             for j in range(4):

@@ -149,7 +149,7 @@ def systematic_indices(weights, u, out):
 
 
 @njit(cache=True, nogil=True)
-def _counts(w_hat, wi, i):
+def counted(w_hat, wi, i):
     """Whether particle ``i`` (weight ``wi``) enters the statistics: positive weight, finite W_hat."""
     if not (wi > 0.0):
         return False
@@ -170,7 +170,7 @@ def weighted_w_stats(w_hat, weights, mean, std):
         std[a] = 0.0
     for i in range(n):
         wi = weights[i]
-        if not _counts(w_hat, wi, i):
+        if not counted(w_hat, wi, i):
             continue
         total += wi
         for a in range(8):
@@ -181,7 +181,7 @@ def weighted_w_stats(w_hat, weights, mean, std):
         mean[a] /= total
     for i in range(n):
         wi = weights[i]
-        if not _counts(w_hat, wi, i):
+        if not counted(w_hat, wi, i):
             continue
         for a in range(8):
             dv = w_hat[i, a // 4, a % 4] - mean[a]
