@@ -16,9 +16,13 @@ Cost: a trial brings three pieces of news (trial, decision, estimate) within a f
 milliseconds; they are coalesced (``COALESCE_MS`` later), and the plots are drawn without
 antialiasing (:func:`console.gui.app.make_app`), which keeps a redraw and repaint of a full
 480-trial session near 40 ms on the GUI thread instead of about 150 ms. During a session that
-redraw is staged: one plot per ``STAGE_MS`` (a display frame), so that the game view, painted
-by the same thread at 60 Hz, never waits for more than one plot's update (issue 14). A review
-and the end of a session draw everything at once (:meth:`LivePlots.flush`).
+redraw is staged: one plot at a time, so that the game view, painted by the same thread at
+60 Hz, never waits for more than one plot's update (issue 14). In a session the panel paces the
+parts by its display frames (:meth:`LivePlots.follow_frames`): a part starts right after a
+frame's game update, one every ``FRAMES_PER_PART`` frames, so that its redraw and repaint have a
+frame to themselves instead of landing at any phase of the frame (on its own timer, one per
+``STAGE_MS``, two parts and their repaints could fall between two game frames). A review and the
+end of a session draw everything at once (:meth:`LivePlots.flush`).
 """
 from __future__ import annotations
 
@@ -38,7 +42,8 @@ GAMMA = PARAM_NAMES.index("gamma")  #: column of gamma in /estimates/params_*
 CURSOR_ENTRIES = ((0, 1), (1, 2))
 COLORS = ("#1f77b4", "#d62728")
 COALESCE_MS = 40  #: news of one trial arriving within this is drawn once
-STAGE_MS = 16  #: during a session, one plot is redrawn per this interval (about a frame)
+STAGE_MS = 16  #: without a frame clock, one plot is redrawn per this interval (about a frame)
+FRAMES_PER_PART = 2  #: with a frame clock (follow_frames), one plot every this many frames
 #: The trial axes end at the next multiple of this above the last trial, the value axes on
 #: round steps (:func:`y_extent`), and the left axes have a fixed width (px): an axis whose
 #: range or width changes lays out its ticks again and repaints its plot, or with a new width
@@ -259,6 +264,21 @@ class LivePlots(pg.GraphicsLayoutWidget):
         self._stager = QTimer(self)
         self._stager.setInterval(STAGE_MS)
         self._stager.timeout.connect(self._draw_next)
+        self._frames = None  # frames counted since follow_frames, None: the own timer paces
+
+    def follow_frames(self) -> None:
+        """Pace the staged parts by the caller's display frames: it calls :meth:`frame` once
+        per frame, right after handing the game view its state, instead of this widget's timer."""
+        self._stager.stop()
+        self._frames = 0
+
+    def frame(self) -> None:
+        """A display frame's game view was painted (:meth:`follow_frames`): every
+        ``FRAMES_PER_PART``-th frame, the next staged part is drawn now (its repaint follows
+        at the event loop's next turn, within the frame)."""
+        self._frames += 1
+        if self._staged and self._frames % FRAMES_PER_PART == 0:
+            self._draw_next()
 
     def paintEvent(self, event) -> None:  # noqa: N802 - Qt API
         """After the first paint, give the decision plot its fixed ranges: pyqtgraph repaints
@@ -305,7 +325,7 @@ class LivePlots(pg.GraphicsLayoutWidget):
         for part in self._parts(dirty):
             if part not in self._staged:
                 self._staged.append(part)
-        if self._staged and not self._stager.isActive():
+        if self._staged and self._frames is None and not self._stager.isActive():
             self._draw_next()
             self._stager.start()
 

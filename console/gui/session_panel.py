@@ -231,6 +231,7 @@ class SessionPanel(QWidget):
             self.plots_holder.removeWidget(self.plots)
             self.plots.deleteLater()
         self.plots = LivePlots(estimator=prepared.runner.estimator is not None)
+        self.plots.follow_frames()  # their redraws start right after a game frame (poll)
         self.plots_holder.addWidget(self.plots)
         for view in self.extra_views:
             self.plots_holder.removeWidget(view)
@@ -466,6 +467,7 @@ class SessionPanel(QWidget):
             self.game.show_state(state)
             if self.participant_window.isVisible():
                 self.participant_window.view.show_state(state)
+            self.plots.frame()
             self._set_buttons(started=True, running=self.running, paused=snap.paused, phase=snap.phase,
                               block=snap.block, finishing=snap.status == "finishing")
         self.progress.setText(f"block {min(snap.block, self.prepared.config['protocol.blocks'])} of "

@@ -8,7 +8,7 @@ import numpy as np
 
 import pytest
 
-from console.gui.plots import AXIS_WIDTH, STAGE_MS, LivePlots, x_extent, y_extent
+from console.gui.plots import AXIS_WIDTH, FRAMES_PER_PART, STAGE_MS, LivePlots, x_extent, y_extent
 from sessions.events import EstimateReady
 
 
@@ -42,6 +42,31 @@ def test_a_trials_news_is_drawn_one_plot_per_frame(qtbot):
     qtbot.waitUntil(lambda: drawn(plots.sot_points) == 3, timeout=50 * STAGE_MS)
     np.testing.assert_allclose(plots.re_points.getData()[1], [0.1, 0.2, 0.3])
     np.testing.assert_allclose(plots.w_mean[0].getData()[1], [0.0, 0.1, 0.2])
+
+
+def test_with_a_frame_clock_one_part_is_drawn_every_second_frame(qtbot):
+    plots = LivePlots()
+    qtbot.addWidget(plots)
+    plots.show()
+    plots.follow_frames()  # what the session panel does
+    plots.add_trial(news(0, 0.4, 0.2))
+    plots.add_estimate(estimate(0))
+    plots._coalesce.stop()
+    plots._stage()
+    assert drawn(plots.fme_mean) == 0  # nothing before a frame
+    assert not plots._stager.isActive()
+    parts = [lambda: drawn(plots.fme_mean), lambda: drawn(plots.w_mean[0]),
+             lambda: drawn(plots.re_points), lambda: drawn(plots.sot_points)]
+    for n, part in enumerate(parts):
+        for _ in range(FRAMES_PER_PART - 1):
+            plots.frame()
+            assert part() == 0, f"part {n} drawn before its frame"
+        plots.frame()
+        assert part() == 1, f"part {n} not drawn on its frame"
+        assert all(later() == 0 for later in parts[n + 1:]), f"more than one part on frame {n}"
+    qtbot.wait(3 * STAGE_MS)  # and no timer of the plots' own draws anything meanwhile
+    assert not plots._staged
+    np.testing.assert_allclose(plots.re_points.getData()[1], [0.4])
 
 
 def test_flush_draws_everything_still_staged_at_once(qtbot):
