@@ -153,6 +153,7 @@ def fig_gui(quick: bool, busy: bool) -> dict:
             loop.kill()
             loop.wait(timeout=10)
     return {name: {"value": data["repaint_gap_max_ms"], "p99_ms": data["repaint_gap_p99_ms"],
+                   "poll_gap_max_ms": data["poll_gap_max_ms"], "long_gaps_unchanged": data["long_gaps_unchanged"],
                    "repaints": data["repaints"], "trials": data["trials"],
                    "how": f"{seconds} s of training, offscreen Qt" + (", busy loop on core 0" if busy else "")}}
 

@@ -10,7 +10,11 @@ figures are reported per phase: calibration (wizard with live glove display) and
 
 Repaint gaps (issue 14): every paint event of the game view (the experimenter's copy, which the
 same 60 Hz poll drives as the participant's window) is time-stamped; the longest gap between
-two repaints in training is the figure (target <= 33 ms: never two frames lost). ``--json``
+two repaints in training is the figure (target <= 33 ms: never two frames lost). The panel's
+polls are time-stamped too: a poll that finds the game's state unchanged (the runner had no new
+sample, as at a trial's end) repaints nothing, so the longest gap between polls, and how many
+long repaint gaps had such a poll in them, tell a GUI that was late from a game that stood
+still. ``--json``
 writes the figures to a file (used by ``python -m benchmarks``).
 
     QT_QPA_PLATFORM=offscreen python benchmarks/bench_gui_latency.py [--seconds 60] [--json OUT]
@@ -94,6 +98,9 @@ def main(argv=None) -> int:
 
     clock = PaintClock()
     window.panel.game.installEventFilter(clock)
+    polls: list[float] = []  # the panel's 60 Hz polls in training: a poll repaints only what changed
+    window.panel.timer.timeout.connect(
+        lambda: polls.append(time.perf_counter()) if state["phase"] == "training" else None)
 
     def drive():
         """The experimenter: set up, click through the wizard, start, stop after the time."""
@@ -149,6 +156,13 @@ def main(argv=None) -> int:
     print(f"  game view repaints in training: {len(paints)}, gap p50 = {np.median(gaps):.1f} ms, "
           f"p99 = {np.percentile(gaps, 99):.1f} ms, longest = {np.max(gaps):.1f} ms "
           f"(target <= 33 ms: {'met' if np.max(gaps) <= 33.0 else 'NOT met'})")
+    poll_gaps = np.diff(polls) * 1e3 if len(polls) > 1 else np.array([np.nan])
+    polls_a = np.array(polls)
+    long_unchanged = sum(1 for a, b in zip(paints, paints[1:]) if (b - a) * 1e3 > 33.0
+                         and np.any((polls_a > a + 0.002) & (polls_a < b - 0.002)))
+    print(f"  panel polls in training: longest gap {np.max(poll_gaps):.1f} ms; of the "
+          f"{int(np.sum(gaps > 33.0))} repaint gaps over 33 ms, {long_unchanged} had a poll in between "
+          "that found the game's state unchanged (nothing to repaint: the runner had no new sample)")
     train = np.array(samples["training"])
     ok = len(train) and np.percentile(train, 99) < 50.0
     print("  target (training p99 < 50 ms):", "met" if ok else "NOT met")
@@ -156,6 +170,7 @@ def main(argv=None) -> int:
         args.json.write_text(json.dumps({
             "trials": len(runner.history), "repaints": len(paints),
             "repaint_gap_max_ms": float(np.max(gaps)), "repaint_gap_p99_ms": float(np.percentile(gaps, 99)),
+            "poll_gap_max_ms": float(np.max(poll_gaps)), "long_gaps_unchanged": long_unchanged,
             "loop_lateness_p99_ms": float(np.percentile(train, 99)) if len(train) else None,
             "planning_ms_median": float(np.median(planning)) if planning else None}))
     return 0 if ok else 1
