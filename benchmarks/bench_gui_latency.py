@@ -158,10 +158,11 @@ def main(argv=None) -> int:
           f"(target <= 33 ms: {'met' if np.max(gaps) <= 33.0 else 'NOT met'})")
     poll_gaps = np.diff(polls) * 1e3 if len(polls) > 1 else np.array([np.nan])
     polls_a = np.array(polls)
-    long_unchanged = sum(1 for a, b in zip(paints, paints[1:]) if (b - a) * 1e3 > 33.0
-                         and np.any((polls_a > a + 0.002) & (polls_a < b - 0.002)))
+    long_gaps = np.flatnonzero(gaps > 33.0)
+    long_unchanged = int(sum(np.any((polls_a > paints[i] + 0.002) & (polls_a < paints[i + 1] - 0.002))
+                             for i in long_gaps))
     print(f"  panel polls in training: longest gap {np.max(poll_gaps):.1f} ms; of the "
-          f"{int(np.sum(gaps > 33.0))} repaint gaps over 33 ms, {long_unchanged} had a poll in between "
+          f"{len(long_gaps)} repaint gaps over 33 ms, {long_unchanged} had a poll in between "
           "that found the game's state unchanged (nothing to repaint: the runner had no new sample)")
     train = np.array(samples["training"])
     ok = len(train) and np.percentile(train, 99) < 50.0

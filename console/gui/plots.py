@@ -273,9 +273,9 @@ class LivePlots(pg.GraphicsLayoutWidget):
         self._frames = 0
 
     def frame(self) -> None:
-        """A display frame's game view was painted (:meth:`follow_frames`): every
-        ``FRAMES_PER_PART``-th frame, the next staged part is drawn now (its repaint follows
-        at the event loop's next turn, within the frame)."""
+        """A display frame's poll has handed the game view its state, which painted it if it
+        changed (:meth:`follow_frames`): every ``FRAMES_PER_PART``-th frame, the next staged
+        part is drawn now (its repaint follows at the event loop's next turn, within the frame)."""
         self._frames += 1
         if self._staged and self._frames % FRAMES_PER_PART == 0:
             self._draw_next()
