@@ -21,6 +21,7 @@ import logging
 import os
 import shutil
 import tempfile
+import time
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -129,6 +130,40 @@ def _append_rows(ds: h5py.Dataset, n: int, data: np.ndarray) -> None:
     ds.id.write(h5py.h5s.create_simple(data.shape), file_space, data)
 
 
+#: Seconds the writer waits for a reader's lock on the file to go (see _while_locked_by_a_reader).
+LOCK_WAIT_S = 5.0
+
+_LOCKED_ADVICE = ("; another program keeps the file locked (a viewer such as HDFView or h5dump, "
+                  "or a script that opened it): close it, or choose another --out")
+
+
+def _locked(exc: BaseException) -> bool:
+    """Whether ``exc`` is HDF5 failing to take its advisory lock on the file (errno 11)."""
+    return "unable to lock file" in str(exc)
+
+
+def _while_locked_by_a_reader(action):
+    """Run ``action`` (creating the file, or switching it to SWMR mode), retrying while another
+    process holds HDF5's advisory lock on the file, for at most :data:`LOCK_WAIT_S`.
+
+    Any program that opens an HDF5 file (h5py, h5dump, HDFView, the console's own ``inspect``
+    and review window) takes a shared lock on it for the moment of its open. Creating the file
+    and switching it to SWMR mode each need the exclusive lock, and HDF5 does not wait for it:
+    a reader that polls a starting session (the live review, a lab's monitoring script) made the
+    session fail at its first second. Both steps can be repeated after such a failure (HDF5
+    undoes a failed switch; a repeated create truncates the file it already truncated); a lock
+    still held after the wait is raised for the caller to explain.
+    """
+    deadline = time.monotonic() + LOCK_WAIT_S
+    while True:
+        try:
+            return action()
+        except (OSError, RuntimeError) as exc:
+            if not _locked(exc) or time.monotonic() > deadline:
+                raise
+        time.sleep(0.002)
+
+
 class SessionWriter:
     """Creates a session file and appends to it while the session runs.
 
@@ -148,10 +183,35 @@ class SessionWriter:
                                    f"{self.path.parent} does not exist")
         self._lock = WriterLock.acquire(self.path)  # before anything can truncate the file
         try:
-            self.f = h5py.File(self.path, "w", libver=LIBVER)
+            self.f = _while_locked_by_a_reader(lambda: h5py.File(self.path, "w", libver=LIBVER))
         except OSError as exc:
             self._lock.release()
-            raise SessionFileError(f"cannot create session file {self.path}: {exc}") from None
+            raise SessionFileError(f"cannot create session file {self.path}: {exc}"
+                                   f"{_LOCKED_ADVICE if _locked(exc) else ''}") from None
+        try:
+            columns = self._lay_out(attrs, n_joints, extra_fixed, extra_appendable)
+        except BaseException as exc:  # nothing of a session is in the file yet: free it for a retry
+            self.f.close()
+            self._lock.release()
+            if isinstance(exc, RuntimeError) and _locked(exc):
+                raise SessionFileError(f"cannot start writing session file {self.path}: {exc}"
+                                       f"{_LOCKED_ADVICE}") from None
+            raise
+        f = self.f
+        # the open datasets, looked up once, and their row counts and row shapes kept here: a
+        # lookup by path, and h5py's shape property in SWMR mode, cost as much as a small write
+        self._datasets = {name: f[name] for name in columns}
+        self._rows = dict.fromkeys(self._datasets, 0)
+        self._row_shape = {name: row for name, (_, row, _) in columns.items()}
+        self._n_joints = n_joints
+        self._pending: dict[str, list[np.ndarray]] = {}
+        self._pending_rows: dict[str, int] = {}
+        self._pending_fixed: dict[str, np.ndarray] = {}
+
+    def _lay_out(self, attrs: dict, n_joints: int, extra_fixed: dict | None,
+                 extra_appendable: dict | None) -> dict[str, tuple]:
+        """Write the root attributes, create every dataset the session will hold, and switch
+        the file to SWMR mode; returns the appendable columns (path -> (dtype, row, attrs))."""
         f = self.f
         f.attrs["format"] = FORMAT
         f.attrs["format_version"] = FORMAT_VERSION
@@ -169,18 +229,11 @@ class SessionWriter:
                                   fillvalue=unwritten(dtype) if numeric else None)
             for key, value in ds_attrs.items():  # attributes cannot be created in SWMR mode
                 ds.attrs[key] = value
+            del ds  # SWMR mode closes the open objects: none of ours may be left holding one
         for name, (dtype, shape) in {**fixed(n_joints), **(extra_fixed or {})}.items():
             f.create_dataset(name, shape=shape, dtype=dtype, fillvalue=np.nan)
-        f.swmr_mode = True
-        # the open datasets, looked up once, and their row counts and row shapes kept here: a
-        # lookup by path, and h5py's shape property in SWMR mode, cost as much as a small write
-        self._datasets = {name: f[name] for name in columns}
-        self._rows = dict.fromkeys(self._datasets, 0)
-        self._row_shape = {name: row for name, (_, row, _) in columns.items()}
-        self._n_joints = n_joints
-        self._pending: dict[str, list[np.ndarray]] = {}
-        self._pending_rows: dict[str, int] = {}
-        self._pending_fixed: dict[str, np.ndarray] = {}
+        _while_locked_by_a_reader(lambda: setattr(f, "swmr_mode", True))
+        return columns
 
     def append(self, group: str, **columns) -> None:
         """Queue rows for ``group`` (e.g. "trials"): one array per column, equal lengths."""

@@ -1,9 +1,19 @@
 """The HDF5 session file: written, read back, and read when damaged."""
+import contextlib
+import fcntl
+import os
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+
 import h5py
 import numpy as np
 import pytest
 
 from core.errors import SessionFileError
+from sessions import session_file
 from sessions.session_file import FORMAT, SessionWriter, read_session
 
 
@@ -78,3 +88,71 @@ def test_missing_foreign_and_corrupt_files(tmp_path):
 def test_cannot_create_in_a_missing_folder(tmp_path):
     with pytest.raises(SessionFileError, match="cannot create"):
         _writer(tmp_path / "no" / "such" / "dir.h5")
+
+
+@contextlib.contextmanager
+def a_reader_holds_the_lock(path, for_s):
+    """What any program opening ``path`` does (h5py, h5dump, HDFView): HDF5's shared advisory
+    lock (``flock``) on the file, here held for ``for_s`` seconds, then let go."""
+    fd = os.open(path, os.O_RDWR | os.O_CREAT)
+    fcntl.flock(fd, fcntl.LOCK_SH)
+    timer = threading.Timer(for_s, fcntl.flock, (fd, fcntl.LOCK_UN))
+    timer.start()
+    try:
+        yield
+    finally:
+        timer.join()
+        os.close(fd)
+
+
+def test_a_reader_holding_the_lock_as_a_session_starts_is_waited_for(tmp_path):
+    path = tmp_path / "s.h5"
+    path.write_bytes(b"an earlier run's file")  # overwritten by this run (--force)
+    t = time.monotonic()
+    with a_reader_holds_the_lock(path, for_s=0.3):
+        _writer(path).close("completed")
+    assert time.monotonic() - t >= 0.3  # it waited for the reader instead of failing
+    assert read_session(path).attrs["status"] == "completed"
+
+
+#: A monitoring script: opens the file again and again, as fast as it can, until told to stop.
+POLLING_READER = textwrap.dedent("""
+    import os, sys, h5py
+    path, stop = sys.argv[1], sys.argv[2]
+    print("polling", flush=True)
+    while not os.path.exists(stop):
+        try:
+            h5py.File(path, "r").close()
+        except OSError:
+            pass  # not there yet, or open for write: poll again
+""")
+
+
+def test_sessions_start_while_another_program_polls_their_file(tmp_path):
+    # The reader's shared lock can land in the moment the writer creates the file, or in the
+    # moment its switch to SWMR mode lets go of its exclusive lock and takes it again (the
+    # fault tests' SIGINT run failed in CI on the second). Real processes, so both can happen.
+    path, stop = tmp_path / "s.h5", tmp_path / "stop"
+    reader = subprocess.Popen([sys.executable, "-c", POLLING_READER, str(path), str(stop)],
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert reader.stdout.readline() == "polling\n"
+        for k in range(30):
+            w = _writer(path)
+            w.append("events", t=[float(k)], kind=["pause"], message=[f"start {k}"])
+            w.close("completed")
+            assert list(read_session(path).tables["events"]["message"]) == [f"start {k}"]
+    finally:
+        stop.touch()
+        reader.wait(timeout=30)
+
+
+def test_a_lock_held_on_is_named_and_the_file_is_free_again_after(tmp_path, monkeypatch):
+    monkeypatch.setattr(session_file, "LOCK_WAIT_S", 0.2)
+    path = tmp_path / "s.h5"
+    path.write_bytes(b"an earlier run's file")
+    with a_reader_holds_the_lock(path, for_s=1.0):
+        with pytest.raises(SessionFileError, match="another program keeps the file locked"):
+            _writer(path)
+    _writer(path).close("completed")  # the failed start left no writer lock behind
+    assert read_session(path).attrs["status"] == "completed"
