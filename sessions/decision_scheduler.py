@@ -1,6 +1,7 @@
 """When the curriculum decides: planning ahead, the decision deadline and the fallback.
 
-The curriculum plans trial k+1 in a daemon thread while trial k runs (or, with
+The curriculum plans trial k+1 in the scheduler's planner thread (a daemon thread, started
+at the first plan and ended by :meth:`DecisionScheduler.shutdown`) while trial k runs (or, with
 ``plan_ahead = False``, once trial k has ended); the game takes the decision when trial k+1
 starts, waiting at most the deadline (``protocol.decision_deadline_s``, seconds). A plugin that
 is late, fails or returns something that is not an admissible :class:`Decision` is replaced by
@@ -11,6 +12,7 @@ runs, later trials get the fallback at once (:attr:`DecisionScheduler.running_la
 from __future__ import annotations
 
 import concurrent.futures as cf
+import queue
 import threading
 import time
 from dataclasses import replace
@@ -30,8 +32,8 @@ class DecisionScheduler:
     ``context(k, current)`` builds the PlanContext of trial k (without the belief);
     ``belief()`` returns the estimator's belief as a future (None without an estimator);
     ``log(kind, message)`` records an event; ``check_abort()`` raises when the session is being
-    aborted (a wait for a decision honours it within 0.1 s). ``background``: the planning
-    threads run at a lower priority (:func:`sessions.thread_priority.run_in_background`).
+    aborted (a wait for a decision honours it within 0.1 s). ``background``: the planner
+    thread runs at a lower priority (:func:`sessions.thread_priority.run_in_background`).
     """
 
     def __init__(self, curriculum: Curriculum, deadline_s: float,
@@ -45,7 +47,9 @@ class DecisionScheduler:
         self.log = log
         self.check_abort = check_abort
         self.background = background
-        self._gate = threading.Lock()  # one curriculum call at a time (see _job)
+        # plans wait here for the one planner thread, so calls never overlap (see _plan)
+        self._plans: queue.SimpleQueue = queue.SimpleQueue()
+        self._planner: threading.Thread | None = None
         self._late: cf.Future | None = None  # a plan that missed its deadline
 
     @property
@@ -56,17 +60,27 @@ class DecisionScheduler:
         return late is not None and not late.done()
 
     def submit(self, k: int, current: int, deferred: bool = True) -> cf.Future | None:
-        """Start planning trial k (from target ``current``) in a daemon thread (a hung plugin
-        cannot keep the process alive) and return its future. A curriculum with
-        ``plan_ahead = False`` is planned only when the trial before has ended: then this
-        returns None and :meth:`take` submits."""
+        """Queue the plan of trial k (from target ``current``) for the planner thread and
+        return its future. A curriculum with ``plan_ahead = False`` is planned only when the
+        trial before has ended: then this returns None and :meth:`take` submits."""
         if deferred and not self.curriculum.plan_ahead:
             return None
         belief = self.belief() if self.curriculum.uses_belief else None
         future = cf.Future()
-        threading.Thread(target=self._job, args=(future, self.context(k, current), belief),
-                         name=f"curriculum-trial-{k + 1}", daemon=True).start()
+        self._plans.put((future, self.context(k, current), belief))
+        if self._planner is None:
+            # a daemon thread, so that a hung plugin cannot keep the process alive; one for the
+            # session, not one per trial (starting a thread cost the runner about 1 ms a trial)
+            self._planner = threading.Thread(target=self._plan_all, name="curriculum-planner", daemon=True)
+            self._planner.start()
         return future
+
+    def shutdown(self) -> None:
+        """End the planner thread once the plans queued before have run (it does not wait: a
+        hung plugin's thread is left to the process's exit)."""
+        if self._planner is not None:
+            self._plans.put(None)
+            self._planner = None
 
     @staticmethod
     def repeat(decision: Decision) -> cf.Future:
@@ -135,26 +149,25 @@ class DecisionScheduler:
                 if time.monotonic() >= end:
                     raise
 
-    def _job(self, future: cf.Future, context: PlanContext, belief: cf.Future | None) -> None:
-        """Run the plugin in its daemon thread, one call at a time (a late earlier call is
-        waited for unless this one is given up meanwhile); ``belief`` is the estimator's belief
-        as a future of the estimator thread, i.e. after every trial in ``context.history``."""
+    def _plan_all(self) -> None:
+        """The planner thread: runs the queued plans one after another until :meth:`shutdown`."""
         if self.background:
             run_in_background()
-        while not self._gate.acquire(timeout=0.02):
-            if future.cancelled():
-                return
+        while (job := self._plans.get()) is not None:
+            self._plan(*job)
+
+    def _plan(self, future: cf.Future, context: PlanContext, belief: cf.Future | None) -> None:
+        """Run the plugin for one plan, unless it was given up while a late earlier call ran;
+        ``belief`` is the estimator's belief as a future of the estimator thread, i.e. after
+        every trial in ``context.history``."""
+        if not future.set_running_or_notify_cancel():
+            return
+        t = time.perf_counter()
         try:
-            if not future.set_running_or_notify_cancel():
-                return
-            t = time.perf_counter()
-            try:
-                if belief is not None:
-                    context = replace(context, belief=belief.result())
-                decision = self.curriculum.choose(context)
-            except BaseException as exc:  # noqa: BLE001 - handed to take()
-                future.set_exception(exc)
-            else:
-                future.set_result((decision, (time.perf_counter() - t) * 1e3))
-        finally:
-            self._gate.release()
+            if belief is not None:
+                context = replace(context, belief=belief.result())
+            decision = self.curriculum.choose(context)
+        except BaseException as exc:  # noqa: BLE001 - handed to take()
+            future.set_exception(exc)
+        else:
+            future.set_result((decision, (time.perf_counter() - t) * 1e3))

@@ -339,6 +339,7 @@ class SessionRunner:
                 self._event("aborted", f"{self._abort_reason} while the estimator caught up")
             self._status = status
             self.pipeline.shutdown()
+            self.decisions.shutdown()
             self.source.stop()
             self.recorder.close(status, {"glove": self._describe_glove()})
             self._phase = "done"

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import errno
+import functools
 import logging
 import os
 import shutil
@@ -75,8 +76,10 @@ def recorded(values) -> np.ndarray:
     return np.asarray(values, dtype=np.float32).astype(np.float64)
 
 
+@functools.lru_cache(maxsize=None)
 def row_bytes(n_joints: int, group: str) -> int:
-    """Bytes of one row of ``group`` as stored (strings counted as 64 bytes)."""
+    """Bytes of one row of ``group`` as stored (strings counted as 64 bytes); cached, since
+    every flush asks for it (it walks the whole layout)."""
     total = 0
     for name, (dtype, row) in appendable(n_joints).items():
         if name.startswith(group + "/"):
@@ -188,8 +191,9 @@ class SessionWriter:
             self._lock.release()
             raise SessionFileError(f"cannot create session file {self.path}: {exc}"
                                    f"{_LOCKED_ADVICE if _locked(exc) else ''}") from None
+        fixed_shapes = {**fixed(n_joints), **(extra_fixed or {})}
         try:
-            columns = self._lay_out(attrs, n_joints, extra_fixed, extra_appendable)
+            columns = self._lay_out(attrs, n_joints, fixed_shapes, extra_appendable)
         except BaseException as exc:  # nothing of a session is in the file yet: free it for a retry
             self.f.close()
             self._lock.release()
@@ -201,14 +205,17 @@ class SessionWriter:
         # the open datasets, looked up once, and their row counts and row shapes kept here: a
         # lookup by path, and h5py's shape property in SWMR mode, cost as much as a small write
         self._datasets = {name: f[name] for name in columns}
+        self._fixed = {name: (f[name], np.dtype(dtype), shape) for name, (dtype, shape) in fixed_shapes.items()}
         self._rows = dict.fromkeys(self._datasets, 0)
         self._row_shape = {name: row for name, (_, row, _) in columns.items()}
+        # the stored dtype of each numeric column (h5py's dtype property costs a lookup each time)
+        self._dtype = {name: np.dtype(dtype) for name, (dtype, _, _) in columns.items() if dtype is not STR}
         self._n_joints = n_joints
         self._pending: dict[str, list[np.ndarray]] = {}
         self._pending_rows: dict[str, int] = {}
         self._pending_fixed: dict[str, np.ndarray] = {}
 
-    def _lay_out(self, attrs: dict, n_joints: int, extra_fixed: dict | None,
+    def _lay_out(self, attrs: dict, n_joints: int, fixed_shapes: dict[str, tuple],
                  extra_appendable: dict | None) -> dict[str, tuple]:
         """Write the root attributes, create every dataset the session will hold, and switch
         the file to SWMR mode; returns the appendable columns (path -> (dtype, row, attrs))."""
@@ -230,7 +237,7 @@ class SessionWriter:
             for key, value in ds_attrs.items():  # attributes cannot be created in SWMR mode
                 ds.attrs[key] = value
             del ds  # SWMR mode closes the open objects: none of ours may be left holding one
-        for name, (dtype, shape) in {**fixed(n_joints), **(extra_fixed or {})}.items():
+        for name, (dtype, shape) in fixed_shapes.items():
             f.create_dataset(name, shape=shape, dtype=dtype, fillvalue=np.nan)
         _while_locked_by_a_reader(lambda: setattr(f, "swmr_mode", True))
         return columns
@@ -244,7 +251,8 @@ class SessionWriter:
     def write_fixed(self, name: str, value) -> None:
         """Write a fixed-shape dataset (e.g. "calibration/Phi") in place at the next flush,
         after that flush's rows: a checkpoint on disk never runs ahead of the rows it follows."""
-        self._pending_fixed[name] = np.array(value)
+        _, dtype, shape = self._fixed[name]
+        self._pending_fixed[name] = np.ascontiguousarray(np.broadcast_to(np.asarray(value, dtype), shape))
 
     def _pending_bytes(self) -> int:
         return sum(rows * row_bytes(self._n_joints, group) for group, rows in self._pending_rows.items())
@@ -257,16 +265,16 @@ class SessionWriter:
         ds = self._datasets[name]
         n = self._rows[name]
         row = self._row_shape[name]
-        text = ds.dtype == STR
-        rows = [np.asarray(p, dtype=object).reshape(-1) if text
+        dtype = self._dtype.get(name)  # None: a text column
+        rows = [np.asarray(p, dtype=object).reshape(-1) if dtype is None
                 else np.asarray(p).reshape((-1, *row)) for p in parts]
         data = np.concatenate(rows) if len(rows) > 1 else rows[0]
         grown[name] = n
-        if text:
+        if dtype is None:
             ds.resize(n + len(data), axis=0)
             ds[n:] = data
         else:
-            _append_rows(ds, n, np.ascontiguousarray(data, dtype=ds.dtype))
+            _append_rows(ds, n, np.ascontiguousarray(data, dtype=dtype))
         self._rows[name] = n + len(data)
 
     def flush(self, stop_when_low: bool = True) -> None:
@@ -305,7 +313,7 @@ class SessionWriter:
         self._pending.clear()
         self._pending_rows.clear()
         for name, value in self._pending_fixed.items():
-            self.f[name][...] = value
+            self._fixed[name][0].id.write(h5py.h5s.ALL, h5py.h5s.ALL, value)
         self._pending_fixed.clear()
         self.f.flush()
         if stop_when_low and free - needed < RESERVE_BYTES:
@@ -326,6 +334,7 @@ class SessionWriter:
             except DiskFullError:
                 pass  # the rows since the last flush do not fit; what was flushed is kept
             self._datasets.clear()
+            self._fixed.clear()
             self.f.close()
             self.f = None
             with h5py.File(self.path, "r+", locking=False) as f:
