@@ -24,7 +24,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import linprog
 
 from core.errors import CalibrationError
 from core.game import TARGETS, WINDOW
@@ -156,18 +155,39 @@ def calibrate(samples: np.ndarray, labels, settings: CalibrationSettings = Calib
     return mapping
 
 
+def reaches(C, lo, hi, point) -> bool:
+    """Whether ``C q = point`` for some ``q`` with ``lo <= q <= hi`` (C: 2 x n; game units).
+
+    The image of the box is a zonotope: the centre ``C (lo + hi) / 2`` plus the segments
+    ``[-1, 1] g_i``, ``g_i = C[:, i] (hi_i - lo_i) / 2``. In the plane it is a convex polygon
+    whose edges are parallel to the generators, so the point is inside exactly when, for every
+    direction ``u`` perpendicular to a generator, ``|u . (point - centre)| <= sum_i |u . g_i|``;
+    the generators' own directions are checked too, so that a polygon flattened to a segment
+    (all generators parallel) is also bounded along it. Exact, a few microseconds, and it
+    spares every session the import of scipy.optimize (about 0.5 s) that a linear program
+    (the check before) needed.
+    """
+    C = np.asarray(C, dtype=float)
+    lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    gens = C * (hi - lo) / 2.0
+    offset = np.asarray(point, dtype=float) - C @ ((lo + hi) / 2.0)
+    gens = gens[:, np.linalg.norm(gens, axis=0) > 0]
+    scale = 1e-9 * (1.0 + np.abs(gens).sum() + np.abs(offset).sum())  # round-off allowance
+    if gens.shape[1] == 0:
+        return bool(np.linalg.norm(offset) <= scale)
+    directions = np.concatenate([np.stack([-gens[1], gens[0]]), gens], axis=1)
+    directions /= np.linalg.norm(directions, axis=0)
+    reach = np.abs(directions.T @ gens).sum(axis=1)
+    return bool(np.all(np.abs(directions.T @ offset) <= reach + scale))
+
+
 def _check_reachable(mapping, samples, order, groups):
     """Every target must be reachable with joint angles inside the range the calibration
     showed (each joint between its smallest and largest calibrated angle): a linear
-    feasibility problem ``C (q - q_mean) + centre = target`` with box bounds on q."""
-    bounds = list(zip(samples.min(axis=0), samples.max(axis=0)))
-    outside = []
-    for target in TARGETS:
-        res = linprog(np.zeros(samples.shape[1]), A_eq=mapping.C,
-                      b_eq=target - CENTRE + mapping.C @ mapping.q_mean, bounds=bounds,
-                      method="highs")
-        if res.status != 0:
-            outside.append(target)
+    feasibility problem ``C (q - q_mean) + centre = target`` with box bounds on q (:func:`reaches`)."""
+    lo, hi = samples.min(axis=0), samples.max(axis=0)
+    outside = [target for target in TARGETS
+               if not reaches(mapping.C, lo, hi, target - CENTRE + mapping.C @ mapping.q_mean)]
     if outside:
         points = np.array([mapping.cursor(groups[n].mean(axis=0)) for n in order])
         redo = []

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from core.calibration import CENTRE, calibrate
+from core.calibration import CENTRE, calibrate, reaches
 from core.errors import CalibrationError
 from core.game import WINDOW
 from sessions.resources import load_postures
@@ -115,3 +115,37 @@ def test_too_few_postures():
     samples, labels = record({"A": np.zeros(20), "B": np.ones(20)})
     with pytest.raises(CalibrationError, match="at least 5"):
         calibrate(samples, labels)
+
+
+def test_reaches_agrees_with_a_linear_program():
+    # the independent answer: scipy's HiGHS on the feasibility problem C q = point, lo <= q <= hi
+    from scipy.optimize import linprog
+
+    rng = np.random.default_rng(5)
+    cases = 0
+    for trial in range(300):
+        n = int(rng.integers(1, 8))
+        C = rng.standard_normal((2, n))
+        if trial % 5 == 0:  # every generator parallel: the image is a segment
+            C = np.outer(rng.standard_normal(2), rng.standard_normal(n))
+        if trial % 7 == 0:
+            C[:, 0] = 0.0  # a joint that does not move the cursor
+        lo = rng.uniform(-1, 0, n)
+        hi = lo + rng.uniform(0, 1, n) * (rng.random(n) > 0.1)  # some joints never moved
+        point = C @ rng.uniform(lo - 0.3, hi + 0.3)
+        if trial % 3 == 0:
+            point = point + rng.normal(0, 0.05, 2)  # off a flattened image, mostly
+        lp = linprog(np.zeros(n), A_eq=C, b_eq=point, bounds=list(zip(lo, hi)), method="highs")
+        assert reaches(C, lo, hi, point) == (lp.status == 0), (trial, C, lo, hi, point)
+        cases += lp.status == 0
+    assert 50 < cases < 250  # both answers were exercised
+
+
+def test_reaches_on_hand_computed_boxes():
+    C = np.array([[1.0, 0.0], [0.0, 2.0]])  # the box [0, 1] x [0, 1] maps to [0, 1] x [0, 2]
+    assert reaches(C, [0, 0], [1, 1], [1.0, 2.0]) and reaches(C, [0, 0], [1, 1], [0.5, 0.1])
+    assert not reaches(C, [0, 0], [1, 1], [1.01, 1.0]) and not reaches(C, [0, 0], [1, 1], [0.5, -0.01])
+    line = np.array([[1.0, 1.0], [1.0, 1.0]])  # both joints move the cursor along x = y only
+    assert reaches(line, [0, 0], [1, 1], [2.0, 2.0]) and not reaches(line, [0, 0], [1, 1], [2.1, 2.1])
+    assert not reaches(line, [0, 0], [1, 1], [1.0, 1.1])
+    assert reaches(np.zeros((2, 3)), [0] * 3, [1] * 3, [0, 0]) and not reaches(np.zeros((2, 3)), [0] * 3, [1] * 3, [0, 0.1])
