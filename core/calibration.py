@@ -186,8 +186,9 @@ def _check_reachable(mapping, samples, order, groups):
     showed (each joint between its smallest and largest calibrated angle): a linear
     feasibility problem ``C (q - q_mean) + centre = target`` with box bounds on q (:func:`reaches`)."""
     lo, hi = samples.min(axis=0), samples.max(axis=0)
+    mean_cursor = mapping.C @ mapping.q_mean
     outside = [target for target in TARGETS
-               if not reaches(mapping.C, lo, hi, target - CENTRE + mapping.C @ mapping.q_mean)]
+               if not reaches(mapping.C, lo, hi, target - CENTRE + mean_cursor)]
     if outside:
         points = np.array([mapping.cursor(groups[n].mean(axis=0)) for n in order])
         redo = []

@@ -136,34 +136,32 @@ def _append_rows(ds: h5py.Dataset, n: int, data: np.ndarray) -> None:
 #: Seconds the writer waits for a reader's lock on the file to go (see _while_locked_by_a_reader).
 LOCK_WAIT_S = 5.0
 
-_LOCKED_ADVICE = ("; another program keeps the file locked (a viewer such as HDFView or h5dump, "
-                  "or a script that opened it): close it, or choose another --out")
 
-
-def _locked(exc: BaseException) -> bool:
-    """Whether ``exc`` is HDF5 failing to take its advisory lock on the file (errno 11)."""
-    return "unable to lock file" in str(exc)
-
-
-def _while_locked_by_a_reader(action):
-    """Run ``action`` (creating the file, or switching it to SWMR mode), retrying while another
-    process holds HDF5's advisory lock on the file, for at most :data:`LOCK_WAIT_S`.
+def _while_locked_by_a_reader(action, path: Path, step: str):
+    """Run ``action`` (creating the file at ``path``, or switching it to SWMR mode; ``step``
+    names it in the error), retrying while another process holds HDF5's advisory lock on the
+    file, for at most :data:`LOCK_WAIT_S`.
 
     Any program that opens an HDF5 file (h5py, h5dump, HDFView, the console's own ``inspect``
     and review window) takes a shared lock on it for the moment of its open. Creating the file
     and switching it to SWMR mode each need the exclusive lock, and HDF5 does not wait for it:
     a reader that polls a starting session (the live review, a lab's monitoring script) made the
     session fail at its first second. Both steps can be repeated after such a failure (HDF5
-    undoes a failed switch; a repeated create truncates the file it already truncated); a lock
-    still held after the wait is raised for the caller to explain.
+    undoes a failed switch; a repeated create truncates the file it already truncated). A lock
+    still held after the wait raises SessionFileError saying what to do; other errors propagate.
     """
     deadline = time.monotonic() + LOCK_WAIT_S
     while True:
         try:
             return action()
         except (OSError, RuntimeError) as exc:
-            if not _locked(exc) or time.monotonic() > deadline:
+            if "unable to lock file" not in str(exc):  # HDF5's lock error (errno 11)
                 raise
+            if time.monotonic() > deadline:
+                raise SessionFileError(
+                    f"cannot {step} session file {path}: {exc}; another program keeps the file "
+                    "locked (a viewer such as HDFView or h5dump, or a script that opened it): "
+                    "close it, or choose another --out") from None
         time.sleep(0.002)
 
 
@@ -186,20 +184,20 @@ class SessionWriter:
                                    f"{self.path.parent} does not exist")
         self._lock = WriterLock.acquire(self.path)  # before anything can truncate the file
         try:
-            self.f = _while_locked_by_a_reader(lambda: h5py.File(self.path, "w", libver=LIBVER))
+            self.f = _while_locked_by_a_reader(lambda: h5py.File(self.path, "w", libver=LIBVER),
+                                               self.path, "create")
         except OSError as exc:
             self._lock.release()
-            raise SessionFileError(f"cannot create session file {self.path}: {exc}"
-                                   f"{_LOCKED_ADVICE if _locked(exc) else ''}") from None
+            raise SessionFileError(f"cannot create session file {self.path}: {exc}") from None
+        except SessionFileError:
+            self._lock.release()
+            raise
         fixed_shapes = {**fixed(n_joints), **(extra_fixed or {})}
         try:
             columns = self._lay_out(attrs, n_joints, fixed_shapes, extra_appendable)
-        except BaseException as exc:  # nothing of a session is in the file yet: free it for a retry
+        except BaseException:  # nothing of a session is in the file yet: free it for a retry
             self.f.close()
             self._lock.release()
-            if isinstance(exc, RuntimeError) and _locked(exc):
-                raise SessionFileError(f"cannot start writing session file {self.path}: {exc}"
-                                       f"{_LOCKED_ADVICE}") from None
             raise
         f = self.f
         # the open datasets, looked up once, and their row counts and row shapes kept here: a
@@ -239,7 +237,7 @@ class SessionWriter:
             del ds  # SWMR mode closes the open objects: none of ours may be left holding one
         for name, (dtype, shape) in fixed_shapes.items():
             f.create_dataset(name, shape=shape, dtype=dtype, fillvalue=np.nan)
-        _while_locked_by_a_reader(lambda: setattr(f, "swmr_mode", True))
+        _while_locked_by_a_reader(lambda: setattr(f, "swmr_mode", True), self.path, "start writing")
         return columns
 
     def append(self, group: str, **columns) -> None:
