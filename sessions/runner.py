@@ -120,6 +120,7 @@ class SessionRunner:
         self._trial_t0 = None
         self._t = 0.0
         self._t_wall = None  # time.monotonic() when the frame at self._t was read
+        self._finished: TrialFinished | None = None  # the last trial's news, published once on disk
         # on the wall clock the estimator and the planner yield the CPU to the game's threads;
         # on a virtual clock nothing waits for a frame (sessions/thread_priority.py)
         background = not source.virtual_clock
@@ -465,14 +466,22 @@ class SessionRunner:
             future = self.decisions.submit(k + 1, target_idx) if k + 1 < total else None
             trial = self._run_trial(k, block, current, target_idx)
             self.recorder.decision(k, decision, planning_ms, waited_ms)
-            self._bus.publish(DecisionMade(k, decision, planning_ms, waited_ms))
             if trial.interrupted:
                 # the same target again, planned from the same place
                 future = self.decisions.repeat(decision)
                 self.recorder.flush()
+                self._bus.publish(DecisionMade(k, decision, planning_ms, waited_ms))
                 continue
             current = target_idx
             self.pipeline.collect(block=False)
+            self.recorder.flush()
+            # only now, with the trial on disk, do the estimator and the views get it: they
+            # compete with this thread for the GIL and the cores, and a flush racing them took
+            # 10 to 23 ms beside a busy loop instead of 3, while the game waited for its frames
+            if self.estimator is not None:
+                self.pipeline.submit(trial)
+            self._bus.publish(self._finished)
+            self._bus.publish(DecisionMade(k, decision, planning_ms, waited_ms))
             k += 1
             if self._skip.is_set():
                 self._skip.clear()
@@ -485,7 +494,6 @@ class SessionRunner:
                                              f"after {len(self.history)} of {total} trials")
                     k = next_block
             self._k = k
-            self.recorder.flush()
         self._set_phase("idle", Task("idle"))
 
     def _block_break(self, block):
@@ -577,6 +585,5 @@ class SessionRunner:
                                duration=duration, captured=got, re=re, sot=sot)
         with self._lock:
             self.history.append(summary)
-        if self.estimator is not None:
-            self.pipeline.submit(TrialData(k, ts.copy(), qs.copy(), xs.copy(), start, target, interrupted))
-        self._bus.publish(TrialFinished(summary, int(sc), true_w_hat, true_fme))
+        # reported by _train once the trial is on disk (with the TrialData _run_trial returns)
+        self._finished = TrialFinished(summary, int(sc), true_w_hat, true_fme)

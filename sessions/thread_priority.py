@@ -20,7 +20,11 @@ import os
 import sys
 import threading
 
-BACKGROUND_NICE = 5  #: added to a background thread's nice value (Linux; 19 is the largest)
+#: added to a background thread's nice value (Linux; 19 is the largest). 15, not 5: beside a
+#: busy loop, nice + 5 still let the game view lose two frames now and then (longest repaint
+#: gaps 24 to 37 ms in five one-minute runs), nice + 15 never did (20.5 and 20.8 ms; nice + 0:
+#: 65 ms). The planner and the filter need a few percent of a core in a real-time session.
+BACKGROUND_NICE = 15
 
 
 def run_in_background() -> None:

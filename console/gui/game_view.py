@@ -67,13 +67,15 @@ class GameView(QWidget):
         self.setMinimumSize(200, 200)
         self.setAttribute(Qt.WA_OpaquePaintEvent)
 
-    def show_state(self, state: GameState) -> None:
+    def show_state(self, state: GameState) -> bool:
         """Paint ``state`` now, if it differs from the one shown: at once (``repaint``), not at
         the event loop's next turn, so that no other work of the GUI thread (a plot's redraw
-        after the same poll) can come between a new state and its pixels."""
-        if state != self.state:
-            self.state = state
-            self.repaint()
+        after the same poll) can come between a new state and its pixels. True if it painted."""
+        if state == self.state:
+            return False
+        self.state = state
+        self.repaint()
+        return True
 
     def square(self) -> QRectF:
         """The game window's rectangle in widget pixels (largest centred square, margin 6 %)."""

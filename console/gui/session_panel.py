@@ -29,6 +29,10 @@ from sessions.events import DecisionMade, EstimateReady, LogEntry, TrialFinished
 from sessions.session_file import read_session
 
 POLL_MS = 16  #: display refresh of the game (about 60 Hz)
+#: a poll in training that found no new sample looks again this much later (ms), until the
+#: next poll is due: a sample the runner delivered a few ms late (a busy machine) is then shown
+#: at once, not a whole poll later, which lost two frames in a row beside a busy loop (issue 14)
+LOOK_AGAIN_MS = 4
 STATUS_EVERY = 30  #: polls between status bar refreshes (about 2 Hz)
 
 
@@ -213,6 +217,11 @@ class SessionPanel(QWidget):
         self.timer.setInterval(POLL_MS)
         self.timer.setTimerType(Qt.PreciseTimer)
         self.timer.timeout.connect(self.poll)
+        self._look_again = QTimer(self)
+        self._look_again.setSingleShot(True)
+        self._look_again.setInterval(LOOK_AGAIN_MS)
+        self._look_again.setTimerType(Qt.PreciseTimer)
+        self._look_again.timeout.connect(self._late_frame)
 
     # -- life cycle ---------------------------------------------------------------------------
     def prepare(self, prepared: PreparedSession) -> None:
@@ -353,6 +362,7 @@ class SessionPanel(QWidget):
         """Stop whatever runs (the app is closing): abort a running session and wait for its
         file to close, or discard a calibrated session not started. True when all stopped."""
         self.timer.stop()
+        self._look_again.stop()
         self.participant_window.close()
         if self.running:
             self.prepared.runner.abort()
@@ -424,6 +434,7 @@ class SessionPanel(QWidget):
 
     def _end(self, status, error):
         self.timer.stop()
+        self._look_again.stop()
         self.plots.flush()
         self.final_status = status
         self.poll()
@@ -455,18 +466,11 @@ class SessionPanel(QWidget):
         snap = self.prepared.runner.snapshot()
         if snap.phase == "familiarization" and self._fam_t0 is None:
             self._fam_t0 = time.monotonic()
-        fam_left = None
-        if self._fam_t0 is not None:
-            fam_left = self.prepared.config["protocol.familiarization_s"] - (time.monotonic() - self._fam_t0)
         if self.final_status is None:
             if snap.status == "finishing":
                 self._behind_at_end = max(self._behind_at_end, snap.estimates_behind)
-            participant_text, experimenter_text = messages(snap, fam_left, self._behind_at_end)
-            self.message.setText(experimenter_text)
-            state = game_state(snap, self._score_text(), participant_text)
-            self.game.show_state(state)
-            if self.participant_window.isVisible():
-                self.participant_window.view.show_state(state)
+            if not self._show_game(snap) and snap.phase == "training":
+                self._look_again.start()
             self.plots.frame()
             self._set_buttons(started=True, running=self.running, paused=snap.paused, phase=snap.phase,
                               block=snap.block, finishing=snap.status == "finishing")
@@ -476,6 +480,27 @@ class SessionPanel(QWidget):
         self._polls += 1
         if self._polls % STATUS_EVERY == 1 or self.final_status is not None:
             self._update_status()
+
+    def _show_game(self, snap) -> bool:
+        """Hand the game views the state of ``snap`` (they paint it if it changed); True if
+        it changed."""
+        fam_left = None
+        if self._fam_t0 is not None:
+            fam_left = self.prepared.config["protocol.familiarization_s"] - (time.monotonic() - self._fam_t0)
+        participant_text, experimenter_text = messages(snap, fam_left, self._behind_at_end)
+        self.message.setText(experimenter_text)
+        state = game_state(snap, self._score_text(), participant_text)
+        if self.participant_window.isVisible():
+            self.participant_window.view.show_state(state)
+        return self.game.show_state(state)
+
+    def _late_frame(self) -> None:
+        """The poll found no new sample: look again, and again until the next poll is due."""
+        if self.final_status is not None or not self.timer.isActive():
+            return
+        if not self._show_game(self.prepared.runner.snapshot()) \
+                and self.timer.remainingTime() > LOOK_AGAIN_MS:
+            self._look_again.start()
 
     def _update_status(self) -> None:
         source = self.prepared.runner.source

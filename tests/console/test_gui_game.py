@@ -56,3 +56,56 @@ def test_the_target_shows_only_during_a_trial_and_the_score_is_painted(view):
     view.show_state(game_state(replace(TRIAL, phase="familiarization", target=None), "Score 71   total 300", ""))
     assert view.state.score == "Score 71   total 300"
     assert view.grab().toImage() != blank
+
+
+class _StillRunner:
+    """A runner whose snapshot the test sets (the session panel only reads it)."""
+
+    def __init__(self, snap):
+        self.snap = snap
+
+    def snapshot(self):
+        return self.snap
+
+
+@pytest.fixture
+def panel(qtbot, monkeypatch):
+    """A session panel showing a runner the test controls, its regular poll 5 s apart."""
+    from types import SimpleNamespace
+
+    from console.gui.plots import LivePlots
+    from console.gui.session_panel import SessionPanel
+
+    p = SessionPanel({})
+    qtbot.addWidget(p)
+    p.prepared = SimpleNamespace(runner=_StillRunner(TRIAL),
+                                 config={"protocol.familiarization_s": 1.0, "protocol.blocks": 1})
+    p.thread, p.final_status, p.last_score, p.total_score = None, None, None, 0
+    p._fam_t0, p._behind_at_end = None, 0
+    p.plots = LivePlots(estimator=False)
+    p.plots.follow_frames()
+    monkeypatch.setattr(p, "_update_status", lambda: None)  # the glove's status bar: not shown here
+    p.show()
+    p.timer.setInterval(5000)
+    p.timer.start()
+    yield p
+    p.timer.stop()
+    p._look_again.stop()
+
+
+def test_a_sample_that_comes_after_a_poll_found_nothing_new_is_painted_before_the_next_poll(qtbot, panel):
+    panel.poll()
+    assert panel.game.state.cursor == TRIAL.cursor and not panel._look_again.isActive()
+    panel.poll()  # the runner has no new sample: the panel looks again soon
+    assert panel._look_again.isActive()
+    panel.prepared.runner.snap = replace(TRIAL, cursor=(3.0, 2.75))
+    # the regular poll is 5 s away: only the look-again can paint the new sample this soon
+    qtbot.waitUntil(lambda: panel.game.state.cursor == (3.0, 2.75), timeout=2000)
+    assert panel.timer.remainingTime() > 2000
+
+
+def test_outside_a_trial_an_unchanged_poll_does_not_look_again(qtbot, panel):
+    panel.prepared.runner.snap = replace(TRIAL, phase="break", target=None)
+    panel.poll()
+    panel.poll()
+    assert not panel._look_again.isActive()

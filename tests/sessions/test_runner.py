@@ -264,3 +264,16 @@ def test_an_abort_during_the_estimator_catch_up_ends_the_session_aborted(tmp_pat
     kinds, messages = list(d.tables["events"]["kind"]), list(d.tables["events"]["message"])
     assert kinds.count("aborted") == 1
     assert "while the estimator caught up" in messages[kinds.index("aborted")]
+
+
+def test_a_trial_is_reported_only_once_it_is_on_disk(tmp_path):
+    """TrialFinished (the GUI's plots, the LSL marker, simulate's progress) and the estimator's
+    hand-over come after the trial's flush: a kill after a trial was reported cannot lose it."""
+    session = build_simulated(small_config(), tmp_path / "s.h5")
+    writer = session.writer
+    seen = []
+    session.runner.subscribe(TrialFinished, lambda e: seen.append(
+        (e.summary.index, writer._rows["trials/trial"], "trials/trial" in writer._pending)))
+    assert session.runner.run() == "completed"
+    # at each report, the trial's row was already written and flushed, nothing of it queued
+    assert seen == [(k, k + 1, False) for k in range(6)]
