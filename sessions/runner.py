@@ -120,7 +120,6 @@ class SessionRunner:
         self._trial_t0 = None
         self._t = 0.0
         self._t_wall = None  # time.monotonic() when the frame at self._t was read
-        self._finished: TrialFinished | None = None  # the last trial's news, published once on disk
         # on the wall clock the estimator and the planner yield the CPU to the game's threads;
         # on a virtual clock nothing waits for a frame (sessions/thread_priority.py)
         background = not source.virtual_clock
@@ -464,7 +463,7 @@ class SessionRunner:
             decision, planning_ms, waited_ms = self.decisions.take(k, current, future)
             target_idx = decision.chosen
             future = self.decisions.submit(k + 1, target_idx) if k + 1 < total else None
-            trial = self._run_trial(k, block, current, target_idx)
+            trial, finished = self._run_trial(k, block, current, target_idx)
             self.recorder.decision(k, decision, planning_ms, waited_ms)
             if trial.interrupted:
                 # the same target again, planned from the same place
@@ -480,7 +479,7 @@ class SessionRunner:
             # 10 to 23 ms beside a busy loop instead of 3, while the game waited for its frames
             if self.estimator is not None:
                 self.pipeline.submit(trial)
-            self._bus.publish(self._finished)
+            self._bus.publish(finished)
             self._bus.publish(DecisionMade(k, decision, planning_ms, waited_ms))
             k += 1
             if self._skip.is_set():
@@ -512,10 +511,11 @@ class SessionRunner:
             self.pause()
         self.recorder.flush()
 
-    def _run_trial(self, k, block, start_idx, target_idx) -> TrialData:
+    def _run_trial(self, k, block, start_idx, target_idx) -> tuple[TrialData, TrialFinished | None]:
         """Trial k from target start_idx to target_idx: until the capture rule holds or
         ``protocol.max_trial_s`` of glove time (the frames' clock, whatever its rate) have
-        passed since the trial's first frame (to within half a frame at the glove's rate)."""
+        passed since the trial's first frame (to within half a frame at the glove's rate).
+        Returns the trial and its news for once it is on disk (None when interrupted)."""
         target = TARGETS[target_idx]
         start = TARGETS[start_idx]
         self._target = (float(target[0]), float(target[1]))
@@ -559,13 +559,17 @@ class SessionRunner:
             if frame.t - ts[0] >= limit_s:
                 break
         self._trial_t0 = None
+        finished = None
         if not interrupted:
-            self._commit_trial(k, block, start, target, ts[:i], qs[:i], xs[:i], got, False)
-        return TrialData(k, ts[:i].copy(), qs[:i].copy(), xs[:i].copy(), start, target, interrupted)
+            finished = self._commit_trial(k, block, start, target, ts[:i], qs[:i], xs[:i], got, False)
+        return TrialData(k, ts[:i].copy(), qs[:i].copy(), xs[:i].copy(), start, target, interrupted), finished
 
-    def _commit_trial(self, k, block, start, target, ts, qs, xs, got, interrupted):
+    def _commit_trial(self, k, block, start, target, ts, qs, xs, got, interrupted) -> TrialFinished | None:
+        """Queue the trial's rows (and the truth) for the file and add it to the history;
+        returns its news, which _train publishes once the trial is on disk (None when the
+        trial was interrupted or has no samples)."""
         if len(ts) == 0:
-            return
+            return None
         # the trial's buffers (views) in place as the file stores them: the reach error, the
         # filter and the returned TrialData then see exactly the file's samples
         qs[...], xs[...] = recorded(qs), recorded(xs)
@@ -575,7 +579,7 @@ class SessionRunner:
         sc = score(re, sot, duration)
         self.recorder.trial(k, block, start, target, ts, qs, xs, got, interrupted, re, sot, sc)
         if interrupted:
-            return
+            return None
         true_w_hat = true_fme = None
         if self.source.has_truth:
             true_w_hat, true_fme = self.source.truth()
@@ -585,5 +589,4 @@ class SessionRunner:
                                duration=duration, captured=got, re=re, sot=sot)
         with self._lock:
             self.history.append(summary)
-        # reported by _train once the trial is on disk (with the TrialData _run_trial returns)
-        self._finished = TrialFinished(summary, int(sc), true_w_hat, true_fme)
+        return TrialFinished(summary, int(sc), true_w_hat, true_fme)
