@@ -50,6 +50,12 @@ class Estimator(ABC):
         """The current belief (a core.curriculum.Belief) for planning plugins, or None."""
         return None
 
+    def use_all_cores(self) -> None:
+        """A hint, from another thread, that nothing else needs the machine's cores any more
+        (a session on a virtual clock waiting at its end for the estimator to catch up): an
+        estimator that can spread its work over them may do so from its next update on, with
+        the same results. Ignored by default."""
+
     def reserved_datasets(self, n_joints: int) -> dict:
         """Fixed datasets the writer creates up front for :meth:`checkpoint`:
         {path: (dtype, shape)}. None by default."""

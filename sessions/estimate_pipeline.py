@@ -22,16 +22,20 @@ class EstimatePipeline:
     ``log(kind, message)`` records an event; ``deliver(k, row)`` is called for every estimate
     written (in the runner's thread, after the file has it). ``estimates`` holds the rows.
     ``background``: the estimator's thread runs at a lower priority
-    (:func:`sessions.thread_priority.run_in_background`).
+    (:func:`sessions.thread_priority.run_in_background`). ``all_cores_at_catch_up``: the
+    catch-up at the end runs on all cores (:meth:`core.estimator.Estimator.use_all_cores`),
+    for a session that has the process to itself (``simulate``; not the sessions of a study,
+    which share the cores).
     """
 
     def __init__(self, estimator: Estimator | None, recorder: Recorder,
                  log: Callable[[str, str], None], deliver: Callable[[int, dict], None],
-                 background: bool = False):
+                 background: bool = False, all_cores_at_catch_up: bool = False):
         self.estimator = estimator
         self.recorder = recorder
         self.log = log
         self.deliver = deliver
+        self.all_cores_at_catch_up = all_cores_at_catch_up
         self.estimates: list[dict] = []
         self._pool = cf.ThreadPoolExecutor(1, thread_name_prefix="estimator",
                                            initializer=run_in_background if background else None)
@@ -104,7 +108,11 @@ class EstimatePipeline:
         short (:meth:`stop`; the estimates not delivered are then given up)."""
         behind = sum(not fut.done() for _, fut in self._futures)
         if behind and not self._stop.is_set():
-            self.log("catch-up", f"waiting for the estimator to catch up with {behind} trials")
+            where = ""
+            if self.all_cores_at_catch_up:
+                self.estimator.use_all_cores()
+                where = " on all cores"
+            self.log("catch-up", f"waiting for the estimator to catch up with {behind} trials{where}")
         try:
             self.collect(block=True)
         except Exception as exc:  # noqa: BLE001

@@ -106,6 +106,12 @@ class ParticleFilterEstimator(Estimator):
             row["messages"] = tuple(messages)
         return row
 
+    def use_all_cores(self) -> None:
+        """The plain filter's next trials on the parallel kernel (the same estimates; the
+        co-adapted filter has none and stays on one thread)."""
+        if self.filter is not None and self.coadapt is None:
+            self.filter.use_all_cores()
+
     def belief(self) -> Belief | None:
         """The cloud after the last finished trial, for the curriculum (with co-adaptation
         each particle's parameters too, of the same trial as its W_hat)."""

@@ -76,13 +76,17 @@ class SessionRunner:
     """Runs one session. ``writer`` may be None (nothing is saved, e.g. in quick tests);
     ``mapping`` skips calibration (the GUI wizard calibrates on its own); ``resume`` continues
     an interrupted session (:class:`ResumePoint`; its mapping is used);
-    ``subscribers`` are (event type, callback) pairs, as for :meth:`subscribe`."""
+    ``subscribers`` are (event type, callback) pairs, as for :meth:`subscribe`;
+    ``all_cores_at_catch_up``: a session with the process to itself lets the estimator use
+    all cores while the session waits for it at the end
+    (:class:`sessions.estimate_pipeline.EstimatePipeline`)."""
 
     def __init__(self, config: SessionConfig, source: GloveSource, curriculum: Curriculum,
                  writer: SessionWriter | None = None, estimator: Estimator | None = None,
                  mapping: Mapping | None = None, pause_at_breaks: bool = False,
                  auto_resume_after_reconnect: bool = True, resume: ResumePoint | None = None,
-                 subscribers: Iterable[tuple[type[SessionEvent], Callable]] = ()):
+                 subscribers: Iterable[tuple[type[SessionEvent], Callable]] = (),
+                 all_cores_at_catch_up: bool = False):
         self.config = config
         self.source = source
         self.writer = writer
@@ -125,7 +129,7 @@ class SessionRunner:
         background = not source.virtual_clock
         self.pipeline = EstimatePipeline(estimator, self.recorder, self._event,
                                          lambda k, row: self._bus.publish(EstimateReady(k, row)),
-                                         background=background)
+                                         background=background, all_cores_at_catch_up=all_cores_at_catch_up)
         self.decisions = DecisionScheduler(curriculum, config["protocol.decision_deadline_s"],
                                            self._context, self.pipeline.belief, self._event,
                                            self._check_abort, background=background)

@@ -142,10 +142,10 @@ def run(args) -> int:
     with abort_on_signals({}) as holder:
         if args.resume:
             session = resume_session(args.resume, out, estimator=make_estimator(config),
-                                     subscribers=progress)
+                                     subscribers=progress, all_cores_at_catch_up=True)
         else:
             session = build_simulated(config, out, estimator=make_estimator(config),
-                                      subscribers=progress)
+                                      subscribers=progress, all_cores_at_catch_up=True)
         holder["runner"] = session.runner
         if "signal" in holder:  # arrived while the session was being built
             session.runner.abort(f"interrupted by {holder['signal']}", wait_for_estimates=False)

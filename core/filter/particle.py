@@ -282,6 +282,13 @@ class ParticleFilter:
             ess=float(ess), min_ess=float(min(min_ess, ess)), resampled=int(n_res), missing=int(n_miss),
             recovered=int(n_rec))
 
+    def use_all_cores(self) -> None:
+        """Filter the next trials with the parallel kernel where the threading layer allows it
+        (:func:`core.filter.kernels.parallel_kernels_safe`), whatever ``settings.parallel``
+        says: the same bits, sooner when nothing else needs the cores. Safe to call from
+        another thread while :meth:`update` runs (it takes effect at the next trial)."""
+        self._parallel = parallel_kernels_safe()
+
     # -- what others read ----------------------------------------------------------------------
     def estimate(self) -> FilterEstimate:
         """The estimate after the last finished trial (the prior before the first)."""

@@ -238,6 +238,27 @@ def test_the_parallel_setting_gives_the_same_estimates(session):
         assert a.fme_lo == b.fme_lo and a.fme_hi == b.fme_hi and a.resampled == b.resampled
 
 
+def test_use_all_cores_switches_the_next_trials_to_the_parallel_kernel_with_the_same_estimates(session):
+    """A session's catch-up calls ``use_all_cores`` between two trials (from another thread):
+    the trials after it run on the parallel kernel, and the estimates are the serial ones."""
+    from core.filter.kernels import BLOCK, parallel_kernels_safe
+
+    if not parallel_kernels_safe():
+        pytest.skip("LOUD SKIP: numba has no thread-safe threading layer here (tbb or omp)")
+    n = 2 * BLOCK + 40
+    _, serial = run_filter(session, trials=4, settings=FilterSettings(n_particles=n))
+    pf = ParticleFilter(PARAMS, W_HAT0, *session[:3], FilterSettings(n_particles=n), seed=5)
+    phi, W, C, data, _ = session
+    switched = [pf.update(k, *data[k]) for k in range(2)]
+    assert not pf._parallel
+    pf.use_all_cores()
+    assert pf._parallel, "the next trials must run on the parallel kernel"
+    switched += [pf.update(k, *data[k]) for k in range(2, 4)]
+    for a, b in zip(serial, switched):
+        np.testing.assert_array_equal(a.w_hat_mean, b.w_hat_mean)
+        assert a.fme_lo == b.fme_lo and a.fme_hi == b.fme_hi and a.resampled == b.resampled
+
+
 def test_restored_checkpoint_continues_exactly(session):
     pf, full = run_filter(session, trials=6)
     pf3, _ = run_filter(session, trials=3)

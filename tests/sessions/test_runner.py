@@ -266,6 +266,68 @@ def test_an_abort_during_the_estimator_catch_up_ends_the_session_aborted(tmp_pat
     assert "while the estimator caught up" in messages[kinds.index("aborted")]
 
 
+class _LaggingEstimator(Estimator):
+    """Takes 0.2 s per trial (the game finishes well before the estimates) and records when
+    it is told it may use all cores: after how many of its updates."""
+
+    def __init__(self):
+        self.updates = 0
+        self.all_cores_after = []
+
+    def begin(self, mapping, seed):
+        pass
+
+    def update(self, trial):
+        import time
+
+        time.sleep(0.2)
+        self.updates += 1
+        return {"fme_mean": 0.5}
+
+    def use_all_cores(self):
+        self.all_cores_after.append(self.updates)
+
+
+@pytest.mark.parametrize("all_cores", [True, False])
+def test_the_catch_up_at_the_end_runs_on_all_cores_only_when_asked(tmp_path, all_cores):
+    """``simulate`` asks for it (the session has the process to itself), a study does not: the
+    estimator is told once, when the game has ended and it still lags, and the catch-up's
+    event says so; every estimate is still written."""
+    estimator = _LaggingEstimator()
+    session = build_simulated(small_config(), tmp_path / "s.h5", estimator=estimator,
+                              all_cores_at_catch_up=all_cores)
+    assert session.runner.run() == "completed"
+    assert [row["fme_mean"] for row in session.runner.estimates] == [0.5] * 6
+    d = read_session(tmp_path / "s.h5")
+    catch_up = [m for k, m in zip(d.tables["events"]["kind"], d.tables["events"]["message"])
+                if k == "catch-up"]
+    assert len(catch_up) == 1
+    if all_cores:
+        assert len(estimator.all_cores_after) == 1 and estimator.all_cores_after[0] < 6
+        assert catch_up[0].endswith("on all cores")
+    else:
+        assert estimator.all_cores_after == [] and not catch_up[0].endswith("on all cores")
+
+
+def test_simulate_asks_for_the_catch_up_on_all_cores(tmp_path, monkeypatch):
+    """The command line's session has the process to itself: its runner is built so."""
+    import sessions.runner as runner_module
+    from console.cli import main
+
+    seen = []
+    original = runner_module.SessionRunner.__init__
+
+    def spy(self, *args, all_cores_at_catch_up=False, **kwargs):
+        seen.append(all_cores_at_catch_up)
+        original(self, *args, all_cores_at_catch_up=all_cores_at_catch_up, **kwargs)
+
+    monkeypatch.setattr(runner_module.SessionRunner, "__init__", spy)
+    assert main(["simulate", "--trials", "2", "--blocks", "1", "--out", str(tmp_path / "s.h5"),
+                 "--quiet"]) == 0
+    assert seen[-1] is True  # the session itself (the warm-up's tiny session comes first)
+    assert seen[0] is False
+
+
 def test_a_trial_is_reported_only_once_it_is_on_disk(tmp_path):
     """TrialFinished (the GUI's plots, the LSL marker, simulate's progress) and the estimator's
     hand-over come after the trial's flush: a kill after a trial was reported cannot lose it."""
