@@ -3,6 +3,7 @@
 plots) through :func:`discover` and :func:`load_from`, found and checked the same way."""
 from __future__ import annotations
 
+import functools
 from importlib.metadata import EntryPoint, entry_points
 
 from core.curriculum import Curriculum
@@ -12,7 +13,17 @@ GROUP = "curriculum_console.curricula"
 
 
 def discover(group: str) -> dict[str, EntryPoint]:
-    """The entry points registered in ``group``, by name."""
+    """The entry points registered in ``group``, by name (a copy the caller may change).
+
+    Looked up once per process and group: every lookup reads the metadata of every installed
+    distribution (about 10 ms), and a session's start asks for the curricula and the glove
+    sources several times. A plugin package installed while the console runs is found after a
+    restart."""
+    return dict(_registered(group))
+
+
+@functools.cache
+def _registered(group: str) -> dict[str, EntryPoint]:
     return {ep.name: ep for ep in entry_points(group=group)}
 
 

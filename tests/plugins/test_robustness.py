@@ -232,3 +232,27 @@ def test_a_plugin_that_fails_to_import_is_a_clear_error_before_anything_is_writt
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "reinstall or remove the plugin package" in err[0]
     assert not out.exists()
+
+
+def test_the_registered_plugins_are_looked_up_once_per_process_and_handed_out_as_copies(monkeypatch):
+    """Every lookup of the installed distributions' entry points costs about 10 ms and a
+    session's start asks several times; a caller's change to its dict reaches nobody else."""
+    import plugins.registry as reg
+
+    calls = []
+    real = reg.entry_points
+
+    def counting(group):
+        calls.append(group)
+        return real(group=group)
+
+    monkeypatch.setattr(reg, "entry_points", counting)
+    reg._registered.cache_clear()
+    try:
+        first = reg.discover(reg.GROUP)
+        assert {"random", "heuristic", "snmpc"} <= set(first)
+        first.pop("random")
+        again = reg.discover(reg.GROUP)
+        assert "random" in again and calls == [reg.GROUP]
+    finally:
+        reg._registered.cache_clear()
