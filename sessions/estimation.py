@@ -107,8 +107,9 @@ class ParticleFilterEstimator(Estimator):
         return row
 
     def use_all_cores(self) -> None:
-        """The plain filter's next trials on the parallel kernel (the same estimates; the
-        co-adapted filter has none and stays on one thread)."""
+        """The plain filter's next trials on the faster of its two kernels, timed
+        (:class:`core.filter.kernel_choice.KernelChoice`; the same estimates); the co-adapted
+        filter has no parallel kernel and stays on one thread."""
         if self.filter is not None and self.coadapt is None:
             self.filter.use_all_cores()
 

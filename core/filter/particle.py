@@ -23,11 +23,13 @@ This module is pure numerics: it takes arrays, not session objects. The runner's
 from __future__ import annotations
 
 import threading
+import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from core.errors import EstimatorError
+from core.filter.kernel_choice import KernelChoice
 from core.filter.kernels import (ess_of, filter_trial, filter_trial_parallel, fme_cloud, normalized_weights,
                                  parallel_kernels_safe)
 from core.model import HMLParams
@@ -229,7 +231,7 @@ class ParticleFilter:
         self._s = np.zeros((n, 4))
         self._d = np.zeros((n, 4))
         self._z = np.zeros((n, 4))
-        self._parallel = self.settings.parallel and parallel_kernels_safe()
+        self.kernels = KernelChoice(self.settings.parallel and parallel_kernels_safe())
         self.trials_done = 0  #: index of the next trial the filter expects
         self._last = self._summarise(-1, self._w_hat, self._logw, (n, 0, 0, 0, np.inf))
 
@@ -255,11 +257,14 @@ class ParticleFilter:
             w_hat = self._w_hat.copy()
             logw = self._logw.copy()
         st = self.settings
-        kernel = filter_trial_parallel if self._parallel else filter_trial
+        parallel = self.kernels.parallel()
+        kernel = filter_trial_parallel if parallel else filter_trial
+        t0 = time.perf_counter()
         stats = kernel(self._p, self.W, self.D, st.sigma_rad, z_obs, x, steps,
                              np.asarray(target, dtype=float), w_hat, logw, self._s, self._d, self._z,
                              np.uint64(trial_seed(self.seed, trial)), st.trial_drift, st.resample_below * st.n_particles,
                              st.roughening, st.roughening_floor, st.reseed_std, self.w_hat0.reshape(8))
+        self.kernels.took(parallel, time.perf_counter() - t0, len(z_obs))
         est = self._summarise(trial, w_hat, logw, (ess_of(logw), *stats))
         with self._lock:
             self._w_hat = w_hat
@@ -283,11 +288,13 @@ class ParticleFilter:
             recovered=int(n_rec))
 
     def use_all_cores(self) -> None:
-        """Filter the next trials with the parallel kernel where the threading layer allows it
-        (:func:`core.filter.kernels.parallel_kernels_safe`), whatever ``settings.parallel``
-        says: the same bits, sooner when nothing else needs the cores. Safe to call from
-        another thread while :meth:`update` runs (it takes effect at the next trial)."""
-        self._parallel = parallel_kernels_safe()
+        """Nothing else needs the cores: from the next trial on, the serial or the parallel
+        kernel runs, whichever is faster on this machine now (:class:`KernelChoice`; the same
+        bits either way), where the threading layer allows a parallel kernel
+        (:func:`core.filter.kernels.parallel_kernels_safe`). Safe to call from another thread
+        while :meth:`update` runs."""
+        if parallel_kernels_safe():
+            self.kernels.all_cores()
 
     # -- what others read ----------------------------------------------------------------------
     def estimate(self) -> FilterEstimate:

@@ -232,31 +232,69 @@ def test_the_parallel_setting_gives_the_same_estimates(session):
     n = 2 * BLOCK + 40
     pf, serial = run_filter(session, trials=4, settings=FilterSettings(n_particles=n))
     pp, parallel = run_filter(session, trials=4, settings=FilterSettings(n_particles=n, parallel=True))
-    assert pp._parallel and not pf._parallel, "the setting must pick the kernel"
+    assert pp.kernels.parallel() and not pf.kernels.parallel(), "the setting must pick the kernel"
     for a, b in zip(serial, parallel):
         np.testing.assert_array_equal(a.w_hat_mean, b.w_hat_mean)
         assert a.fme_lo == b.fme_lo and a.fme_hi == b.fme_hi and a.resampled == b.resampled
 
 
-def test_use_all_cores_switches_the_next_trials_to_the_parallel_kernel_with_the_same_estimates(session):
+def test_use_all_cores_lets_the_faster_kernel_run_with_the_same_estimates(session):
     """A session's catch-up calls ``use_all_cores`` between two trials (from another thread):
-    the trials after it run on the parallel kernel, and the estimates are the serial ones."""
+    the next trials run on both kernels in turn (the choice by time), and every estimate is
+    the serial kernel's, bit for bit."""
     from core.filter.kernels import BLOCK, parallel_kernels_safe
 
     if not parallel_kernels_safe():
         pytest.skip("LOUD SKIP: numba has no thread-safe threading layer here (tbb or omp)")
     n = 2 * BLOCK + 40
-    _, serial = run_filter(session, trials=4, settings=FilterSettings(n_particles=n))
-    pf = ParticleFilter(PARAMS, W_HAT0, *session[:3], FilterSettings(n_particles=n), seed=5)
+    _, serial = run_filter(session, trials=6, settings=FilterSettings(n_particles=n))
     phi, W, C, data, _ = session
+    pf = ParticleFilter(PARAMS, W_HAT0, phi, W, C, FilterSettings(n_particles=n), seed=5)
+    ran = []
+    chosen = pf.kernels.parallel
+    pf.kernels.parallel = lambda: ran.append(chosen()) or ran[-1]
     switched = [pf.update(k, *data[k]) for k in range(2)]
-    assert not pf._parallel
     pf.use_all_cores()
-    assert pf._parallel, "the next trials must run on the parallel kernel"
-    switched += [pf.update(k, *data[k]) for k in range(2, 4)]
+    switched += [pf.update(k, *data[k]) for k in range(2, 6)]
+    # serial before the hint; then the parallel kernel (untimed: it may be loading), the
+    # parallel one timed, the serial one timed, then the faster of the two
+    assert ran[:5] == [False, False, True, True, False]
     for a, b in zip(serial, switched):
         np.testing.assert_array_equal(a.w_hat_mean, b.w_hat_mean)
         assert a.fme_lo == b.fme_lo and a.fme_hi == b.fme_hi and a.resampled == b.resampled
+
+
+def test_the_kernel_choice_runs_the_faster_kernel_and_times_the_other_again_now_and_then():
+    from core.filter.kernel_choice import RETRY_EVERY, KernelChoice
+
+    choice = KernelChoice(parallel_setting=False)
+    choice.took(False, 1.0, 100)  # the serial kernel's first trial, before the hint
+    assert not choice.parallel()
+    choice.all_cores()
+    seen = []
+
+    def trial(cost_per_sample):
+        parallel = choice.parallel()
+        seen.append(parallel)
+        choice.took(parallel, cost_per_sample[parallel] * 200, 200)
+
+    slow_parallel = {True: 2e-5, False: 1e-5}  # a busy second core: one thread is faster
+    for _ in range(3 + 2 * RETRY_EVERY):
+        trial(slow_parallel)
+    # parallel untimed, parallel timed, serial timed; then serial, with the parallel kernel
+    # timed again on every RETRY_EVERY th timed trial
+    assert seen[:3] == [True, True, False]
+    rest = seen[3:]
+    assert rest.count(True) == 2 and all(not p for k, p in enumerate(rest) if (k + 3) % RETRY_EVERY)
+    fast_parallel = {True: 0.5e-5, False: 1e-5}  # the core is free again: the retry shows it
+    for _ in range(RETRY_EVERY):
+        trial(fast_parallel)
+    assert seen[-3:] == [True, True, True]
+    fixed = KernelChoice(parallel_setting=True)  # [estimator] parallel = true: always
+    fixed.all_cores()
+    fixed.took(True, 1.0, 10)
+    fixed.took(True, 9.0, 10)
+    assert fixed.parallel()
 
 
 def test_restored_checkpoint_continues_exactly(session):
