@@ -11,6 +11,7 @@ import time
 from collections.abc import Iterator
 
 from core.errors import ConsoleError
+from core.filter.particle import ready_parallel_kernel
 from sessions import config as cfg
 from sessions.config import SessionConfig
 from sessions.estimation import make_estimator
@@ -22,11 +23,16 @@ WARMUP_OVERRIDES = {"protocol.blocks": 1, "protocol.trials_per_block": 1,
                     "glove.source": "simulated"}
 
 
-def warm_up(config: SessionConfig) -> float:
-    """Run the tiny session with ``config``'s curriculum, model and estimator; returns seconds."""
+def warm_up(config: SessionConfig, parallel_catch_up: bool = False) -> float:
+    """Run the tiny session with ``config``'s curriculum, model and estimator; returns seconds.
+    ``parallel_catch_up`` (``simulate``): also make the filter's parallel kernel ready for the
+    session's catch-up (:func:`core.filter.particle.ready_parallel_kernel`; compiled once, about
+    6 s on a first run, then loaded from the cache)."""
     t = time.perf_counter()
     tiny = cfg.resolve({**dict(cfg.flatten(config.data)), **WARMUP_OVERRIDES}, source="warm-up")
     build_simulated(tiny, None, estimator=make_estimator(tiny)).runner.run()
+    if parallel_catch_up:
+        ready_parallel_kernel()
     return time.perf_counter() - t
 
 

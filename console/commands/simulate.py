@@ -125,7 +125,7 @@ def run(args) -> int:
 
     if not args.quiet:
         print("compiling numerical kernels (cached after the first run)...", flush=True)
-    warm = warm_up(config_of(args.resume) if args.resume else _resolved(args))
+    warm = warm_up(config_of(args.resume) if args.resume else _resolved(args), parallel_catch_up=True)
     if not args.quiet:
         print(f"  ready in {warm:.1f} s", flush=True)
     if args.resume:

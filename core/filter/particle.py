@@ -120,6 +120,25 @@ class FilterEstimate:
     recovered: int
 
 
+def ready_parallel_kernel() -> bool:
+    """Make the parallel filter kernel ready for every argument type the serial kernel has run
+    with (from numba's cache, about 30 ms, or compiled, about 6 s once per installation), so
+    that :meth:`ParticleFilter.use_all_cores` can switch to it. False where the threading
+    layer allows no parallel kernel (:func:`core.filter.kernels.parallel_kernels_safe`)."""
+    if not parallel_kernels_safe():
+        return False
+    for signature in filter_trial.signatures:
+        filter_trial_parallel.compile(signature)
+    return parallel_kernel_ready()
+
+
+def parallel_kernel_ready() -> bool:
+    """True when the parallel kernel is compiled for every argument type the serial kernel
+    has run with (and the serial kernel has run)."""
+    serial = set(filter_trial.signatures)
+    return bool(serial) and serial <= set(filter_trial_parallel.signatures)
+
+
 def weighted_quantile(values: np.ndarray, weights: np.ndarray, q: float) -> float:
     """The ``q`` quantile of ``values`` under normalised ``weights`` (inverse of the weighted
     empirical CDF, the smallest value whose cumulative weight reaches q)."""
@@ -289,11 +308,12 @@ class ParticleFilter:
 
     def use_all_cores(self) -> None:
         """Nothing else needs the cores: from the next trial on, the serial or the parallel
-        kernel runs, whichever is faster on this machine now (:class:`KernelChoice`; the same
-        bits either way), where the threading layer allows a parallel kernel
-        (:func:`core.filter.kernels.parallel_kernels_safe`). Safe to call from another thread
-        while :meth:`update` runs."""
-        if parallel_kernels_safe():
+        kernel runs each trial, whichever is faster on this machine now
+        (:class:`KernelChoice`; the same bits either way), if the parallel kernel is ready
+        (:func:`ready_parallel_kernel`). It is never compiled here: that takes about 6 s of
+        the GIL on a first run, against the filter's and the game's threads, for a catch-up of
+        about a second. Safe to call from another thread while :meth:`update` runs."""
+        if not self.kernels.parallel_setting and parallel_kernels_safe() and parallel_kernel_ready():
             self.kernels.all_cores()
 
     # -- what others read ----------------------------------------------------------------------

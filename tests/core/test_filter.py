@@ -13,7 +13,7 @@ from scipy import stats
 from core.errors import EstimatorError
 from core.filter import FilterSettings, ParticleFilter
 from core.filter.kernels import fme_cloud, systematic_indices
-from core.filter.particle import sample_steps, weighted_quantile
+from core.filter.particle import ready_parallel_kernel, sample_steps, weighted_quantile
 from core.random import fill_normal, next_u64, seed_state, uniform
 from core.model import HMLParams, fme, joint_step
 
@@ -254,6 +254,7 @@ def test_use_all_cores_lets_the_faster_kernel_run_with_the_same_estimates(sessio
     chosen = pf.kernels.parallel
     pf.kernels.parallel = lambda: ran.append(chosen()) or ran[-1]
     switched = [pf.update(k, *data[k]) for k in range(2)]
+    assert ready_parallel_kernel()  # simulate's warm-up does this
     pf.use_all_cores()
     switched += [pf.update(k, *data[k]) for k in range(2, 6)]
     # serial before the hint; then the parallel kernel (untimed: it may be loading), the
@@ -262,6 +263,20 @@ def test_use_all_cores_lets_the_faster_kernel_run_with_the_same_estimates(sessio
     for a, b in zip(serial, switched):
         np.testing.assert_array_equal(a.w_hat_mean, b.w_hat_mean)
         assert a.fme_lo == b.fme_lo and a.fme_hi == b.fme_hi and a.resampled == b.resampled
+
+
+def test_use_all_cores_never_compiles_the_parallel_kernel(session, monkeypatch):
+    """Compiling it takes seconds of the GIL: without a ready parallel kernel (simulate's
+    warm-up readies it) the hint changes nothing and the serial kernel goes on."""
+    import core.filter.particle as particle
+
+    phi, W, C, data, _ = session
+    pf = ParticleFilter(PARAMS, W_HAT0, phi, W, C, FilterSettings(n_particles=300), seed=5)
+    pf.update(0, *data[0])
+    monkeypatch.setattr(particle, "parallel_kernel_ready", lambda: False)
+    pf.use_all_cores()
+    pf.update(1, *data[1])
+    assert not pf.kernels.parallel()
 
 
 def test_the_kernel_choice_runs_the_faster_kernel_and_times_the_other_again_now_and_then():

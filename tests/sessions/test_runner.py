@@ -310,9 +310,15 @@ def test_the_catch_up_at_the_end_runs_on_all_cores_only_when_asked(tmp_path, all
 
 
 def test_simulate_asks_for_the_catch_up_on_all_cores(tmp_path, monkeypatch):
-    """The command line's session has the process to itself: its runner is built so."""
+    """The command line's session has the process to itself: its runner is built so, and its
+    warm-up readies the filter's parallel kernel (which the catch-up never compiles)."""
     import sessions.runner as runner_module
+    import sessions.warmup as warmup
     from console.cli import main
+
+    readied = []
+    real_ready = warmup.ready_parallel_kernel
+    monkeypatch.setattr(warmup, "ready_parallel_kernel", lambda: readied.append(real_ready()))
 
     seen = []
     original = runner_module.SessionRunner.__init__
@@ -326,6 +332,7 @@ def test_simulate_asks_for_the_catch_up_on_all_cores(tmp_path, monkeypatch):
                  "--quiet"]) == 0
     assert seen[-1] is True  # the session itself (the warm-up's tiny session comes first)
     assert seen[0] is False
+    assert len(readied) == 1
 
 
 def test_a_trial_is_reported_only_once_it_is_on_disk(tmp_path):
