@@ -107,10 +107,8 @@ class ParticleFilterEstimator(Estimator):
         return row
 
     def use_all_cores(self) -> None:
-        """The plain filter's next trials on the faster of its two kernels, timed
-        (:class:`core.filter.kernel_choice.KernelChoice`; the same estimates); the co-adapted
-        filter has no parallel kernel and stays on one thread."""
-        if self.filter is not None and self.coadapt is None:
+        """Passed on to the filter (:meth:`core.filter.ParticleFilter.use_all_cores`)."""
+        if self.filter is not None:
             self.filter.use_all_cores()
 
     def belief(self) -> Belief | None:

@@ -142,6 +142,9 @@ class CoadaptiveFilter(ParticleFilter):
         self._outliers = 0
         super().__init__(params, w_hat0, phi, W, C, settings, seed)
 
+    def use_all_cores(self) -> None:
+        """Nothing to do: the co-adapted filter has one kernel, on one thread."""
+
     def update(self, trial: int, t, q, x, target) -> CoadaptEstimate:
         """Filter one trial (arguments as :meth:`ParticleFilter.update`)."""
         obs = self._observations(trial, t, q, x)

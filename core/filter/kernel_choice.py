@@ -16,9 +16,10 @@ class KernelChoice:
     """The kernel of each trial. ``parallel_setting``: ``[estimator] parallel`` (already
     checked against the threading layer), honoured as given. Otherwise the serial kernel runs
     until :meth:`all_cores`; from then on each kernel is timed on a trial (the parallel one
-    first; a kernel's first trial in this filter is not timed, because it may include loading
-    the kernel from numba's cache), then the one that cost less per sample in its latest timed
-    trial runs, the other every :data:`RETRY_EVERY` th trial.
+    first; a kernel's first trial in this filter is not timed, so that one-time costs of a
+    first call cannot decide the choice: loading the kernel, should it not have been made
+    ready beforehand as ``simulate`` does), then the one that cost less per sample in its
+    latest timed trial runs, the other every :data:`RETRY_EVERY` th trial.
 
     :meth:`all_cores` may be called from another thread than :meth:`parallel` and
     :meth:`took` (it only sets a flag, read at the next trial)."""
