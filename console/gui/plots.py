@@ -309,7 +309,19 @@ class LivePlots(pg.GraphicsLayoutWidget):
         self.series.set_decision(event.trial, event.decision, event.planning_ms)
         self._later("decision")
 
+    def close(self) -> bool:
+        """Stop drawing, then close. pyqtgraph's close deletes the plots' items at once, while
+        a staged part or coalesced news may still be due: drawn after it, they would touch
+        deleted items (and news that come later are dropped, see :meth:`_later`)."""
+        self._coalesce.stop()
+        self._stager.stop()
+        self._staged = []
+        self._dirty = set()
+        return super().close()
+
     def _later(self, what: str) -> None:
+        if self.closed:  # nothing left to draw on
+            return
         self._dirty.add(what)
         if not self._coalesce.isActive():
             self._coalesce.start()

@@ -82,6 +82,24 @@ def test_flush_draws_everything_still_staged_at_once(qtbot):
     assert not plots._stager.isActive()
 
 
+def test_closing_with_parts_still_staged_draws_nothing_on_the_deleted_items(qtbot):
+    # pyqtgraph's close deletes the plots' items; a part staged before it must not be drawn
+    # after it (this raised "Internal C++ object already deleted" at a test's teardown)
+    plots = LivePlots()
+    qtbot.addWidget(plots)
+    plots.show()
+    plots.add_trial(news(0, 0.1, 0.2))
+    plots.add_estimate(estimate(0))
+    plots._coalesce.stop()
+    plots._stage()
+    assert plots._staged and plots._stager.isActive()  # parts still to draw
+    plots.close()
+    assert not plots._stager.isActive() and not plots._staged
+    plots.add_trial(news(1, 0.2, 0.2))  # news after the close are dropped
+    assert not plots._coalesce.isActive()
+    qtbot.wait(3 * STAGE_MS)  # a stager that still ran would raise in here (pytest-qt reports it)
+
+
 def test_value_axes_end_on_round_steps():
     # the smallest of 1, 2, 5 x 10^n fitting at most 20 times into the largest magnitude
     assert y_extent(0.7, 0.9) == pytest.approx((0.65, 0.9))  # 0.9 / 0.05 = 18
