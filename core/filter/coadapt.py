@@ -38,11 +38,13 @@ _TINY = 1e-300  #: a parameter of value 0 is held as log(1e-300)
 
 @dataclass(frozen=True)
 class ParamPrior:
-    """Independent log-normal prior of the six parameters: ``log_mean`` and ``log_sd`` (6 each,
-    natural log of the parameter's own unit, in PARAM_NAMES order)."""
+    """Log-normal prior of the six parameters: ``log_mean`` and ``log_sd`` (6 each, natural log
+    of the parameter's own unit, in PARAM_NAMES order) and ``log_corr``, the correlation matrix
+    of the logarithms (6 x 6, symmetric, unit diagonal, positive definite; None: independent)."""
 
     log_mean: tuple
     log_sd: tuple
+    log_corr: tuple | None = None
 
     def __post_init__(self):
         m = np.asarray(self.log_mean, dtype=float)
@@ -51,19 +53,47 @@ class ParamPrior:
                 or not np.all(np.isfinite(s)) or np.any(s < 0):
             raise EstimatorError("the parameter prior needs 6 finite log means and 6 finite log SDs >= 0 "
                                  f"(order {', '.join(PARAM_NAMES)})")
+        if self.log_corr is not None:
+            r = np.asarray(self.log_corr, dtype=float)
+            ok = r.shape == (N_THETA, N_THETA) and np.all(np.isfinite(r)) and np.allclose(r, r.T) \
+                and np.allclose(np.diag(r), 1.0)
+            if ok:
+                try:
+                    np.linalg.cholesky(r)
+                except np.linalg.LinAlgError:
+                    ok = False
+            if not ok:
+                raise EstimatorError("the parameter prior's correlation matrix must be 6 x 6, symmetric, "
+                                     "with a unit diagonal and positive definite")
 
     @classmethod
-    def population(cls, fits, widen: float = 1.0) -> "ParamPrior":
-        """The spread of a population of fits (HMLParams): the mean and SD of each parameter's
-        logarithm over ``fits`` (SD times ``widen``)."""
+    def population(cls, fits, widen: float = 1.0, shrink: float = 0.2) -> "ParamPrior":
+        """The spread of a population of fits (HMLParams): the mean, SD (times ``widen``) and
+        correlation of each parameter's logarithm over ``fits``. The fits lie along the gauge
+        (a large eta with a small mu, module core.filter.coadapt_kernels), so the logarithms
+        are correlated; with as few fits as parameters the sample correlation is singular, so
+        it is shrunk towards independence: ``(1 - shrink) R + shrink I`` (shrink in (0, 1];
+        1: independent log-normals)."""
         logs = np.log(np.maximum([f.as_array()[:N_THETA] for f in fits], _TINY))
         if len(logs) < 2:
             raise EstimatorError("a population prior needs at least two fits")
-        return cls(tuple(logs.mean(axis=0)), tuple(widen * logs.std(axis=0, ddof=1)))
+        if not (0.0 < shrink <= 1.0):
+            raise EstimatorError(f"the prior's shrinkage must be in (0, 1], got {shrink!r}")
+        sd = logs.std(axis=0, ddof=1)
+        corr = np.eye(N_THETA)
+        spread = sd > 0  # a parameter all fits share has no correlation (and stays at its value)
+        if shrink < 1.0 and np.count_nonzero(spread) > 1:
+            r = np.corrcoef(logs[:, spread].T)
+            corr[np.ix_(spread, spread)] = (1.0 - shrink) * r + shrink * np.eye(len(r))
+        return cls(tuple(logs.mean(axis=0)), tuple(widen * sd),
+                   None if shrink == 1.0 else tuple(map(tuple, corr)))
 
     def sample(self, n: int, rng) -> np.ndarray:
         """``n`` draws of the log parameters (n x 6)."""
-        return np.asarray(self.log_mean) + np.asarray(self.log_sd) * rng.standard_normal((n, N_THETA))
+        z = rng.standard_normal((n, N_THETA))
+        if self.log_corr is not None:
+            z = z @ np.linalg.cholesky(np.asarray(self.log_corr, dtype=float)).T
+        return np.asarray(self.log_mean) + np.asarray(self.log_sd) * z
 
 
 @dataclass(frozen=True)

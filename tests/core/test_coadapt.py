@@ -314,13 +314,42 @@ def test_parameters_not_learned_stay_at_the_models_values_and_bad_settings_raise
 
 
 def test_population_prior_is_the_spread_of_the_fits():
-    fits = [HMLParams(0.1, 3, 2, 1.3, 0.9, 0.1), HMLParams(0.01, 1, 4, 2, 1.1, 0.5), PARAMS]
-    prior = ParamPrior.population(fits)
+    fits = [HMLParams(0.1, 3, 2, 1.3, 0.9, 0.1), HMLParams(0.01, 1, 4, 2, 1.1, 0.5), PARAMS,
+            HMLParams(0.05, 2, 2.5, 1.0, 1.0, 0.3)]
+    prior = ParamPrior.population(fits, shrink=0.2)
     logs = np.log([f.as_array()[:6] for f in fits])
     np.testing.assert_allclose(prior.log_mean, logs.mean(axis=0))
     np.testing.assert_allclose(prior.log_sd, logs.std(axis=0, ddof=1))
+    # the correlation of the logarithms, shrunk towards independence, by hand
+    sd = logs.std(axis=0, ddof=1)
+    dev = (logs - logs.mean(axis=0)) / sd
+    r = dev.T @ dev / (len(fits) - 1)
+    np.testing.assert_allclose(prior.log_corr, 0.8 * r + 0.2 * np.eye(6), atol=1e-12)
+    # drawn: the samples have that spread (200 000 draws: SDs within 1 %, correlations 0.01)
+    x = prior.sample(200_000, np.random.default_rng(3))
+    np.testing.assert_allclose(x.std(axis=0), sd, rtol=0.01)
+    np.testing.assert_allclose(np.corrcoef(x.T), 0.8 * r + 0.2 * np.eye(6), atol=0.01)
+    assert ParamPrior.population(fits, shrink=1.0).log_corr is None
     with pytest.raises(EstimatorError):
         ParamPrior.population(fits[:1])
+    with pytest.raises(EstimatorError, match="shrinkage"):
+        ParamPrior.population(fits, shrink=0.0)
+
+
+def test_a_prior_correlation_that_is_no_correlation_is_refused():
+    m, s = tuple(np.log(PARAMS.as_array()[:6])), (0.5,) * 6
+    bad = np.eye(6)
+    bad[0, 1] = bad[1, 0] = 1.5  # not positive definite
+    for corr in (bad, np.eye(5), np.full((6, 6), np.nan), 2 * np.eye(6)):
+        with pytest.raises(EstimatorError, match="correlation matrix"):
+            ParamPrior(m, s, tuple(map(tuple, corr)))
+    # a parameter every fit shares stays at its value and uncorrelated
+    fits = [HMLParams(0.1, 3, 2, 1.3, 0.9, 0.1), HMLParams(0.01, 1, 4, 2, 0.9, 0.5),
+            HMLParams(0.05, 2, 2.5, 1.0, 0.9, 0.3)]
+    prior = ParamPrior.population(fits)
+    x = prior.sample(1000, np.random.default_rng(4))
+    np.testing.assert_allclose(x[:, 4], np.log(0.9))
+    assert np.all(np.isfinite(x))
 
 
 def test_every_coadapt_kernel_is_compiled_nogil_and_cached():

@@ -37,6 +37,7 @@ def test_coadapt_is_off_by_default_and_reads_its_keys():
     logs = np.log([load_preset(n).params.as_array()[:6] for n in POPULATION])
     np.testing.assert_allclose(est.prior.log_mean, logs.mean(axis=0))
     np.testing.assert_allclose(est.prior.log_sd, logs.std(axis=0, ddof=1))
+    np.testing.assert_allclose(est.prior.log_corr, 0.8 * np.corrcoef(logs.T) + 0.2 * np.eye(6), atol=1e-12)
 
 
 @pytest.mark.parametrize("key, value", [
