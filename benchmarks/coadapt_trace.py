@@ -7,7 +7,7 @@ parameters not learned are held at the participant's own true values with ``--ot
 at the population mean (what the acceptance run does) with ``--others mean``. The prior is the
 population's spread (:func:`sessions.estimation.population_prior`), centred on the
 population's mean (``--centre population``) or on the participant's true parameters
-(``--centre truth``: the same spread, so only the data decide whether the cloud stays there).
+(``--centre truth``: the same spread and correlation, so only the data decide whether the cloud stays there).
 Printed at chosen trials: the true FME, the estimate and its 90 % band, the resamplings of
 the trial, and each parameter's posterior mean and 90 % band, with the true values on top;
 at the end the run's RMSE and band coverage.
@@ -20,11 +20,12 @@ at the end the run's RMSE and band coverage.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 
 import numpy as np
 
 from core.filter import FilterSettings
-from core.filter.coadapt import PARAM_NAMES, CoadaptSettings, CoadaptiveFilter, ParamPrior
+from core.filter.coadapt import PARAM_NAMES, CoadaptSettings, CoadaptiveFilter
 from sessions.config import POPULATION
 from sessions.estimation import population_prior
 from sessions.resources import load_preset
@@ -58,7 +59,7 @@ def main():
     pooled = mean_model(list(POPULATION))
     prior = population_prior(POPULATION)
     if args.centre == "truth":
-        prior = ParamPrior(tuple(np.log(true.as_array()[:len(PARAM_NAMES)])), prior.log_sd)
+        prior = dataclasses.replace(prior, log_mean=tuple(np.log(true.as_array()[:len(PARAM_NAMES)])))
     mapping, trials, truth = record(args.preset, args.seed, args.trials)
     base = true if args.others == "truth" else pooled.params
     f = CoadaptiveFilter(base, pooled.w_hat0(mapping.W), mapping.phi, mapping.W, mapping.C, prior,
