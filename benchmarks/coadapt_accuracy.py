@@ -9,10 +9,14 @@ preset: RMSE of the FME mean against the true FME (acceptance <= 0.05) and the f
 trials whose true FME lies in the 90 % band (acceptance >= 0.80), side by side; the co-adapted
 filter's gamma posterior mean at trial 240 against the participant's gamma (acceptance: within
 a factor 1.5); and the filters' speed (samples per second at N particles on one core).
+Both filters run at N = 4000 by default, the particle count docs/estimation.md asks for with
+`coadapt = true` (at 1000 the co-adapted cloud degenerates). `--first-seed` lets two processes
+share one preset's seeds.
 
     python benchmarks/coadapt_accuracy.py [--presets default,kamboj2024-s01,...] [--seeds 5]
-        [--trials 480] [--particles 1000] [--learn gamma,eta,k_P] [--discount 0.9]
-        [--csv coadapt_accuracy.csv]
+        [--first-seed 1] [--trials 480] [--particles 4000] [--learn gamma,eta,k_P]
+        [--discount 0.9] [--csv coadapt_accuracy.csv]
+    python benchmarks/coadapt_accuracy.py --table a.csv,b.csv
 """
 from __future__ import annotations
 
@@ -24,12 +28,11 @@ import numpy as np
 
 from core.filter import FilterSettings, ParticleFilter
 from core.filter.coadapt import PARAM_NAMES, CoadaptSettings, CoadaptiveFilter
-from sessions.config import resolve
 from core.estimator import Estimator
-from sessions.config import POPULATION
+from sessions.config import POPULATION, resolve
 from sessions.events import TrialFinished
 from sessions.estimation import population_prior
-from sessions.resources import preset_names
+from sessions.resources import load_preset, preset_names
 from sessions.simulate import build_simulated
 
 from filter_accuracy import mean_model, score  # noqa: E402  (benchmarks/ is on sys.path)
@@ -68,19 +71,44 @@ def run_filter(f, trials):
     return ests, sum(len(tr[0]) for tr in trials) / wall
 
 
+def print_table(rows):
+    """The per-preset table (means over seeds) of docs/estimation.md, from rows as written to the CSV."""
+    print("\n| participant | fixed RMSE | fixed coverage | co-adapted RMSE | co-adapted coverage | "
+          "true gamma | gamma at trial 240 (mean of seeds) | within x1.5 (seeds) |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    for name in dict.fromkeys(x["preset"] for x in rows):
+        r = [x for x in rows if x["preset"] == name]
+        mean = lambda key: np.mean([float(x[key]) for x in r])  # noqa: E731
+        ratio = np.array([float(x["gamma_240"]) / float(x["gamma_true"]) for x in r])
+        ok = np.sum((ratio <= 1.5) & (ratio >= 1 / 1.5))
+        print(f"| {name} | {mean('rmse_fixed'):.3f} | {mean('coverage_fixed'):.2f} | "
+              f"{mean('rmse_coadapt'):.3f} | {mean('coverage_coadapt'):.2f} | "
+              f"{float(r[0]['gamma_true']):.4f} | {mean('gamma_240'):.4f} | {ok}/{len(r)} |")
+
+
 def main():
     names = ["default"] + [n for n in preset_names() if n.startswith("kamboj2024-s")]
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--presets", default=",".join(names))
-    ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--seeds", type=int, default=5, help="seeds per preset")
+    ap.add_argument("--first-seed", type=int, default=1)
     ap.add_argument("--trials", type=int, default=480)
-    ap.add_argument("--particles", type=int, default=1000)
+    ap.add_argument("--particles", type=int, default=4000)
     ap.add_argument("--learn", default=",".join(CoadaptSettings().learn),
                     help=f"parameters learned, of {','.join(PARAM_NAMES)}")
     ap.add_argument("--discount", type=float, default=CoadaptSettings().discount)
     ap.add_argument("--spread-floor", type=float, default=CoadaptSettings().spread_floor)
     ap.add_argument("--csv", default="coadapt_accuracy.csv", help="per-session rows (current folder)")
+    ap.add_argument("--table", help="only print the table of these CSVs (comma-separated), "
+                    "e.g. of two processes that shared the presets")
     args = ap.parse_args()
+    if args.table:
+        rows = []
+        for path in args.table.split(","):
+            with open(path, newline="") as fh:
+                rows += list(csv.DictReader(fh))
+        print_table(rows)
+        return
 
     pooled = mean_model(list(POPULATION))
     prior = population_prior(POPULATION)
@@ -89,11 +117,9 @@ def main():
                                   spread_floor=args.spread_floor)
     g = PARAM_NAMES.index("gamma")
     rows = []
-    from sessions.resources import load_preset
-
     for name in args.presets.split(","):
         true_gamma = load_preset(name).params.gamma
-        for seed in range(1, args.seeds + 1):
+        for seed in range(args.first_seed, args.first_seed + args.seeds):
             mapping, trials, truth = record(name, seed, args.trials)
             common = (pooled.w_hat0(mapping.W), mapping.phi, mapping.W, mapping.C)
             fixed, v_fixed = run_filter(ParticleFilter(pooled.params, *common, settings, seed), trials)
@@ -120,17 +146,8 @@ def main():
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
-    print(f"\n| participant | fixed RMSE | fixed coverage | co-adapted RMSE | co-adapted coverage | "
-          f"true gamma | gamma at trial 240 (mean of seeds) | within x1.5 (seeds) |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
-    for name in args.presets.split(","):
-        r = [x for x in rows if x["preset"] == name]
-        ratio = np.array([x["gamma_240"] / x["gamma_true"] for x in r])
-        ok = np.sum((ratio <= 1.5) & (ratio >= 1 / 1.5))
-        print(f"| {name} | {np.mean([x['rmse_fixed'] for x in r]):.3f} | {np.mean([x['coverage_fixed'] for x in r]):.2f} | "
-              f"{np.mean([x['rmse_coadapt'] for x in r]):.3f} | {np.mean([x['coverage_coadapt'] for x in r]):.2f} | "
-              f"{r[0]['gamma_true']:.4f} | {np.mean([x['gamma_240'] for x in r]):.4f} | {ok}/{len(r)} |")
     print(f"wrote {args.csv}")
+    print_table(rows)
 
 
 if __name__ == "__main__":

@@ -11,7 +11,7 @@ estimate should follow. Acceptance: the block means of the co-adapted FME estima
 from block to block, and their Spearman correlation with the block means of RE is >= 0.8.
 
     python benchmarks/replay_coadapt.py [--data ../shared/data/kamboj2024_subject01.mat]
-        [--particles 2000] [--sigma-rad 0.01] [--learn gamma,eta,k_P] [--out replay_coadapt.png]
+        [--particles 4000] [--sigma-rad 0.01] [--learn gamma,eta,k_P] [--out replay_coadapt.png]
 """
 from __future__ import annotations
 
@@ -40,7 +40,7 @@ def block_means(v, size=60):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "kamboj2024_subject01.mat"))
-    ap.add_argument("--particles", type=int, default=2000)
+    ap.add_argument("--particles", type=int, default=4000)
     ap.add_argument("--sigma-rad", type=float, default=0.01)
     ap.add_argument("--learn", default=",".join(CoadaptSettings().learn))
     ap.add_argument("--discount", type=float, default=CoadaptSettings().discount)
