@@ -45,6 +45,12 @@ from sessions.resources import load_preset
 #: Datasets of the filter's checkpoint in the session file (below this group).
 CHECKPOINT_GROUP = "estimator"
 
+#: Fewest particles with which the co-adapted filter's 90 % band held the truth in the
+#: acceptance runs (docs/estimation.md, "Why the bands are too narrow"): at 1000 the cloud of
+#: six learned parameters degenerates and the band is far too narrow.
+COADAPT_MIN_PARTICLES = 4000
+
+
 class ParticleFilterEstimator(Estimator):
     """The runner's estimator: one :class:`core.filter.ParticleFilter` per session.
 
@@ -70,6 +76,7 @@ class ParticleFilterEstimator(Estimator):
         self.prior = prior
         self.params = preset.params  #: the HML parameters the filter (and so SNMPC) assumes
         self.filter: ParticleFilter | None = None
+        self._advice_due = False
 
     def begin(self, mapping: Mapping, seed: int) -> None:
         """A new cloud for this participant's mapping (seeded by the session's seed)."""
@@ -78,6 +85,7 @@ class ParticleFilterEstimator(Estimator):
             self.filter = ParticleFilter(*args, self.settings, seed)
         else:
             self.filter = CoadaptiveFilter(*args, self.prior, self.settings, self.coadapt, seed)
+        self._advice_due = self.coadapt is not None and self.settings.n_particles < COADAPT_MIN_PARTICLES
 
     def _need_filter(self) -> ParticleFilter:
         if self.filter is None:
@@ -95,6 +103,12 @@ class ParticleFilterEstimator(Estimator):
         if self.coadapt is not None:
             row.update(params_mean=est.params_mean, params_lo=est.params_lo, params_hi=est.params_hi)
         messages = []
+        if self._advice_due:
+            self._advice_due = False
+            messages.append(f"particle filter: co-adapting with {self.settings.n_particles} particles; "
+                            f"below {COADAPT_MIN_PARTICLES} its 90 % band is too narrow (it holds the "
+                            f"true skill far less often than 90 %), set estimator.particles = "
+                            f"{COADAPT_MIN_PARTICLES} or more")
         if est.recovered:
             messages.append(f"particle filter: the cloud degenerated {est.recovered} time(s) in trial "
                             f"{trial.index + 1} (all weights zero or NaN) and was re-seeded around the "

@@ -91,6 +91,17 @@ def test_the_session_file_holds_the_parameter_posterior_with_its_names(session_f
     np.testing.assert_array_equal(f.checkpoint()["log_params"], fx["estimator/log_params"])
 
 
+def test_too_few_particles_for_coadaptation_are_logged_once(session_file, tmp_path):
+    events = read_session(session_file).tables["events"]
+    advice = [m for m in events["message"] if "set estimator.particles = 4000" in m]
+    assert len(advice) == 1 and "with 150 particles" in advice[0]
+    cfg = config(**{"estimator.particles": 4000, "protocol.blocks": 1, "protocol.trials_per_block": 2})
+    path = tmp_path / "n4000.h5"
+    assert build_simulated(cfg, path, estimator=make_estimator(cfg)).runner.run() == "completed"
+    messages = read_session(path).tables["events"]["message"]
+    assert not any("estimator.particles" in m for m in messages)
+
+
 def test_an_interrupted_coadapted_session_resumes_with_its_parameter_cloud(tmp_path, monkeypatch):
     cfg = config(**{"session.seed": 8, "protocol.trials_per_block": 12})
     old = tmp_path / "old.h5"
