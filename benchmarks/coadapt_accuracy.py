@@ -8,7 +8,8 @@ parameters from the prior of their spread (sessions.estimation.population_prior)
 preset: RMSE of the FME mean against the true FME (acceptance <= 0.05) and the fraction of
 trials whose true FME lies in the 90 % band (acceptance >= 0.80), side by side; the co-adapted
 filter's gamma posterior mean at trial 240 against the participant's gamma (acceptance: within
-a factor 1.5); and the filters' speed (samples per second at N particles on one core).
+a factor 1.5) and whether its 90 % band then holds the true gamma; and the filters' speed (samples
+per second at N particles on one core).
 Both filters run at N = 4000 by default, the particle count docs/estimation.md asks for with
 `coadapt = true` (at 1000 the co-adapted cloud degenerates). `--first-seed` lets two processes
 share one preset's seeds.
@@ -74,16 +75,18 @@ def run_filter(f, trials):
 def print_table(rows):
     """The per-preset table (means over seeds) of docs/estimation.md, from rows as written to the CSV."""
     print("\n| participant | fixed RMSE | fixed coverage | co-adapted RMSE | co-adapted coverage | "
-          "true gamma | gamma at trial 240 (mean of seeds) | within x1.5 (seeds) |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+          "true gamma | gamma at trial 240 (mean of seeds) | within x1.5 (seeds) | "
+          "gamma's 90 % band at trial 240 holds it (seeds) |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for name in dict.fromkeys(x["preset"] for x in rows):
         r = [x for x in rows if x["preset"] == name]
         mean = lambda key: np.mean([float(x[key]) for x in r])  # noqa: E731
         ratio = np.array([float(x["gamma_240"]) / float(x["gamma_true"]) for x in r])
         ok = np.sum((ratio <= 1.5) & (ratio >= 1 / 1.5))
+        held = sum(float(x["gamma_240_lo"]) <= float(x["gamma_true"]) <= float(x["gamma_240_hi"]) for x in r)
         print(f"| {name} | {mean('rmse_fixed'):.3f} | {mean('coverage_fixed'):.2f} | "
               f"{mean('rmse_coadapt'):.3f} | {mean('coverage_coadapt'):.2f} | "
-              f"{float(r[0]['gamma_true']):.4f} | {mean('gamma_240'):.4f} | {ok}/{len(r)} |")
+              f"{float(r[0]['gamma_true']):.4f} | {mean('gamma_240'):.4f} | {ok}/{len(r)} | {held}/{len(r)} |")
 
 
 def main():
