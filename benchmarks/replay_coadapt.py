@@ -11,7 +11,8 @@ estimate should follow. Acceptance: the block means of the co-adapted FME estima
 from block to block, and their Spearman correlation with the block means of RE is >= 0.8.
 
     python benchmarks/replay_coadapt.py [--data ../shared/data/kamboj2024_subject01.mat]
-        [--particles 4000] [--sigma-rad 0.01] [--learn gamma,eta,k_P] [--out replay_coadapt.png]
+        [--particles 4000] [--sigma-rad 0.01] [--learn gamma,eta,k_P] [--independent-prior]
+        [--out replay_coadapt.png]
 """
 from __future__ import annotations
 
@@ -23,7 +24,7 @@ import numpy as np
 from scipy import stats
 
 from core.filter import FilterSettings, ParticleFilter
-from core.filter.coadapt import PARAM_NAMES, CoadaptSettings, CoadaptiveFilter
+from core.filter.coadapt import PARAM_NAMES, CoadaptSettings, CoadaptiveFilter, ParamPrior
 from core.game import reach_error
 from sessions.config import POPULATION
 from sessions.estimation import population_prior
@@ -46,6 +47,8 @@ def main():
     ap.add_argument("--discount", type=float, default=CoadaptSettings().discount)
     ap.add_argument("--spread-floor", type=float, default=CoadaptSettings().spread_floor)
     ap.add_argument("--prior", default="preset", help='W_hat(0) prior of both filters: "preset" or "rotation"')
+    ap.add_argument("--independent-prior", action="store_true",
+                    help="the parameter prior without the population's correlation (diagnosis)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--out", default="replay_coadapt.png", help="figure (default: in the current folder)")
     args = ap.parse_args()
@@ -57,10 +60,13 @@ def main():
     settings = FilterSettings(n_particles=args.particles, sigma_rad=args.sigma_rad, prior=args.prior)
     co_settings = CoadaptSettings(learn=tuple(args.learn.split(",")), discount=args.discount,
                                   spread_floor=args.spread_floor)
+    prior = population_prior(POPULATION)
+    if args.independent_prior:
+        prior = ParamPrior(prior.log_mean, prior.log_sd)
     filters = {
         "fixed (own fit s01)": ParticleFilter(own.params, own.w_hat0(W), phi, W, C, settings, seed=args.seed),
         "co-adapted (population)": CoadaptiveFilter(pooled.params, own.w_hat0(W), phi, W, C,
-                                                    population_prior(POPULATION), settings, co_settings,
+                                                    prior, settings, co_settings,
                                                     seed=args.seed),
     }
     re = np.array([reach_error(t - t[0], x, target) for t, _, x, target in trials])
