@@ -16,7 +16,7 @@ share one preset's seeds.
 
     python benchmarks/coadapt_accuracy.py [--presets default,kamboj2024-s01,...] [--seeds 5]
         [--first-seed 1] [--trials 480] [--particles 4000] [--learn gamma,eta,k_P]
-        [--discount 0.9] [--csv coadapt_accuracy.csv]
+        [--discount 0.9] [--prior-shrink 0.2] [--csv coadapt_accuracy.csv]
     python benchmarks/coadapt_accuracy.py --table a.csv,b.csv
 """
 from __future__ import annotations
@@ -28,7 +28,7 @@ import time
 import numpy as np
 
 from core.filter import FilterSettings, ParticleFilter
-from core.filter.coadapt import PARAM_NAMES, CoadaptSettings, CoadaptiveFilter
+from core.filter.coadapt import PARAM_NAMES, PRIOR_SHRINK, CoadaptSettings, CoadaptiveFilter
 from core.estimator import Estimator
 from sessions.config import POPULATION, resolve
 from sessions.events import TrialFinished
@@ -101,6 +101,9 @@ def main():
                     help=f"parameters learned, of {','.join(PARAM_NAMES)}")
     ap.add_argument("--discount", type=float, default=CoadaptSettings().discount)
     ap.add_argument("--spread-floor", type=float, default=CoadaptSettings().spread_floor)
+    ap.add_argument("--prior-shrink", type=float, default=PRIOR_SHRINK,
+                    help="shrinkage of the parameter prior's correlation towards independence, "
+                    "in (0, 1]; 1: independent log-normals")
     ap.add_argument("--csv", default="coadapt_accuracy.csv", help="per-session rows (current folder)")
     ap.add_argument("--table", help="only print the table of these CSVs (comma-separated), "
                     "e.g. of two processes that shared the presets")
@@ -114,7 +117,7 @@ def main():
         return
 
     pooled = mean_model(list(POPULATION))
-    prior = population_prior(POPULATION)
+    prior = population_prior(POPULATION, shrink=args.prior_shrink)
     settings = FilterSettings(n_particles=args.particles)
     co_settings = CoadaptSettings(learn=tuple(args.learn.split(",")), discount=args.discount,
                                   spread_floor=args.spread_floor)

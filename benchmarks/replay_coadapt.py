@@ -11,7 +11,7 @@ estimate should follow. Acceptance: the block means of the co-adapted FME estima
 from block to block, and their Spearman correlation with the block means of RE is >= 0.8.
 
     python benchmarks/replay_coadapt.py [--data ../shared/data/kamboj2024_subject01.mat]
-        [--particles 4000] [--sigma-rad 0.01] [--learn gamma,eta,k_P] [--independent-prior]
+        [--particles 4000] [--sigma-rad 0.01] [--learn gamma,eta,k_P] [--prior-shrink 0.2]
         [--out replay_coadapt.png]
 """
 from __future__ import annotations
@@ -24,7 +24,7 @@ import numpy as np
 from scipy import stats
 
 from core.filter import FilterSettings, ParticleFilter
-from core.filter.coadapt import PARAM_NAMES, CoadaptSettings, CoadaptiveFilter, ParamPrior
+from core.filter.coadapt import PARAM_NAMES, PRIOR_SHRINK, CoadaptSettings, CoadaptiveFilter
 from core.game import reach_error
 from sessions.config import POPULATION
 from sessions.estimation import population_prior
@@ -47,8 +47,9 @@ def main():
     ap.add_argument("--discount", type=float, default=CoadaptSettings().discount)
     ap.add_argument("--spread-floor", type=float, default=CoadaptSettings().spread_floor)
     ap.add_argument("--prior", default="preset", help='W_hat(0) prior of both filters: "preset" or "rotation"')
-    ap.add_argument("--independent-prior", action="store_true",
-                    help="the parameter prior without the population's correlation (diagnosis)")
+    ap.add_argument("--prior-shrink", type=float, default=PRIOR_SHRINK,
+                    help="shrinkage of the parameter prior's correlation towards independence, "
+                    "in (0, 1]; 1: independent log-normals (diagnosis)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--out", default="replay_coadapt.png", help="figure (default: in the current folder)")
     args = ap.parse_args()
@@ -60,9 +61,7 @@ def main():
     settings = FilterSettings(n_particles=args.particles, sigma_rad=args.sigma_rad, prior=args.prior)
     co_settings = CoadaptSettings(learn=tuple(args.learn.split(",")), discount=args.discount,
                                   spread_floor=args.spread_floor)
-    prior = population_prior(POPULATION)
-    if args.independent_prior:
-        prior = ParamPrior(prior.log_mean, prior.log_sd)
+    prior = population_prior(POPULATION, shrink=args.prior_shrink)
     filters = {
         "fixed (own fit s01)": ParticleFilter(own.params, own.w_hat0(W), phi, W, C, settings, seed=args.seed),
         "co-adapted (population)": CoadaptiveFilter(pooled.params, own.w_hat0(W), phi, W, C,

@@ -34,7 +34,7 @@ from core.curriculum import Belief
 from core.errors import ConfigError, EstimatorError
 from core.estimator import Estimator, TrialData
 from core.filter import FilterSettings, ParticleFilter
-from core.filter.coadapt import PARAM_NAMES, CoadaptSettings, CoadaptiveFilter, ParamPrior
+from core.filter.coadapt import PARAM_NAMES, PRIOR_SHRINK, CoadaptSettings, CoadaptiveFilter, ParamPrior
 from core.game import TARGETS
 from core.presets import ModelPreset
 from core.settings import setting_error, validate_table
@@ -220,9 +220,10 @@ def coadapt_from_table(table: dict) -> tuple[CoadaptSettings | None, tuple[str, 
     return (settings if values["coadapt"] else None), tuple(values["coadapt_population"])
 
 
-def population_prior(names, config=None) -> ParamPrior:
-    """The parameter prior of the presets ``names`` (their spread, :meth:`ParamPrior.population`);
-    ConfigError naming ``estimator.coadapt_population`` for an unknown preset."""
+def population_prior(names, config=None, shrink: float = PRIOR_SHRINK) -> ParamPrior:
+    """The parameter prior of the presets ``names`` (their spread, :meth:`ParamPrior.population`,
+    the correlation shrunk by ``shrink``); ConfigError naming ``estimator.coadapt_population``
+    for an unknown preset."""
     fits = []
     for name in names:
         try:
@@ -230,7 +231,7 @@ def population_prior(names, config=None) -> ParamPrior:
             fits.append(load_preset(name, text).params)
         except ConfigError as exc:
             raise setting_error("estimator.coadapt_population", f"names no usable preset: {exc}") from None
-    return ParamPrior.population(fits)
+    return ParamPrior.population(fits, shrink=shrink)
 
 
 def make_estimator(config) -> ParticleFilterEstimator | None:

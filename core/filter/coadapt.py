@@ -33,6 +33,9 @@ PARAM_NAMES = ("gamma", "eta", "mu", "k_P", "sigma_u", "sigma_q")
 #: then eta, mu and k_P can be learned without a wrong one ruining the FME. Measured in
 #: docs/estimation.md.
 LEARNED = PARAM_NAMES
+#: How far a population prior's correlation is shrunk towards independence, (1 - s) R + s I: six
+#: fits of six parameters give a singular R. Measured against other values in docs/estimation.md.
+PRIOR_SHRINK = 0.2
 _TINY = 1e-300  #: a parameter of value 0 is held as log(1e-300)
 
 
@@ -67,7 +70,7 @@ class ParamPrior:
                                      "with a unit diagonal and positive definite")
 
     @classmethod
-    def population(cls, fits, widen: float = 1.0, shrink: float = 0.2) -> "ParamPrior":
+    def population(cls, fits, widen: float = 1.0, shrink: float = PRIOR_SHRINK) -> "ParamPrior":
         """The spread of a population of fits (HMLParams): the mean, SD (times ``widen``) and
         correlation of each parameter's logarithm over ``fits``. The fits lie along the gauge
         (a large eta with a small mu, module core.filter.coadapt_kernels), so the logarithms
