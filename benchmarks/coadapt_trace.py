@@ -2,18 +2,19 @@
 FME band goes wrong and which parameters take it there (a diagnosis, not an acceptance figure).
 
 One session of ``--preset`` (random curriculum, ``--trials`` trials, session seed ``--seed``) is
-recorded, then filtered (filter seed 1) by the co-adapted filter learning ``--learn``; the
-parameters not learned are held at the participant's own true values with ``--others truth``,
-at the population mean (what the acceptance run does) with ``--others mean``. The prior is the
-population's spread (:func:`sessions.estimation.population_prior`), centred on the
-population's mean (``--centre population``) or on the participant's true parameters
-(``--centre truth``: the same spread and correlation, so only the data decide whether the cloud stays there).
+recorded, then filtered (filter seed ``--filter-seed``; coadapt_accuracy uses the session's seed)
+by the co-adapted filter learning ``--learn``; the parameters not learned are held at the
+participant's own true values with ``--others truth``, at the population mean (what the acceptance
+run does) with ``--others mean``. The prior is the population's spread
+(:func:`sessions.estimation.population_prior`), centred on the population's mean (``--centre
+population``) or on the participant's true parameters (``--centre truth``: the same spread and
+correlation, so only the data decide whether the cloud stays there).
 Printed at chosen trials: the true FME, the estimate and its 90 % band, the resamplings of
 the trial, and each parameter's posterior mean and 90 % band, with the true values on top;
 at the end the run's RMSE and band coverage.
 
-    python benchmarks/coadapt_trace.py [--preset kamboj2024-s01] [--seed 3] [--particles 1000]
-        [--learn gamma,sigma_q] [--others truth|mean] [--centre population|truth]
+    python benchmarks/coadapt_trace.py [--preset kamboj2024-s01] [--seed 3] [--filter-seed 1]
+        [--particles 1000] [--learn gamma,sigma_q] [--others truth|mean] [--centre population|truth]
         [--discount 0.9] [--spread-floor 0.02] [--outlier-dof 4] [--noisy-learning]
         [--trial-drift 0.003] [--quiet]
 """
@@ -40,6 +41,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--preset", default="kamboj2024-s01")
     ap.add_argument("--seed", type=int, default=3)
+    ap.add_argument("--filter-seed", type=int, default=1)
     ap.add_argument("--trials", type=int, default=480)
     ap.add_argument("--particles", type=int, default=1000)
     ap.add_argument("--learn", default=",".join(PARAM_NAMES), help=f"of {','.join(PARAM_NAMES)}")
@@ -66,7 +68,8 @@ def main():
                          FilterSettings(n_particles=args.particles, trial_drift=args.trial_drift),
                          CoadaptSettings(learn=tuple(args.learn.split(",")), discount=args.discount,
                                          spread_floor=args.spread_floor, outlier_dof=args.outlier_dof,
-                                         expected_learning=not args.noisy_learning), seed=1)
+                                         expected_learning=not args.noisy_learning),
+                         seed=args.filter_seed)
     print("true     " + " ".join(f"{n} {v:.3g}" for n, v in zip(PARAM_NAMES, true.as_array())))
     rows = []
     for k, tr in enumerate(trials):
