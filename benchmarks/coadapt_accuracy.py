@@ -89,6 +89,40 @@ def print_table(rows):
               f"{float(r[0]['gamma_true']):.4f} | {mean('gamma_240'):.4f} | {ok}/{len(r)} | {held}/{len(r)} |")
 
 
+#: The columns of the per-session CSV.
+FIELDS = ("preset", "seed", "trials", "rmse_fixed", "coverage_fixed", "rmse_coadapt", "coverage_coadapt",
+          "gamma_true", "gamma_240", "gamma_240_lo", "gamma_240_hi", "gamma_last", "samples_per_s_fixed",
+          "samples_per_s_coadapt")
+
+
+def session_row(name, seed, n_trials, pooled, prior, settings, co_settings) -> dict:
+    """Record one session of preset ``name`` and filter it with both filters; its CSV row
+    (FIELDS), printed as well."""
+    g = PARAM_NAMES.index("gamma")
+    true_gamma = load_preset(name).params.gamma
+    mapping, trials, truth = record(name, seed, n_trials)
+    common = (pooled.w_hat0(mapping.W), mapping.phi, mapping.W, mapping.C)
+    fixed, v_fixed = run_filter(ParticleFilter(pooled.params, *common, settings, seed), trials)
+    co, v_co = run_filter(CoadaptiveFilter(pooled.params, *common, prior, settings, co_settings, seed), trials)
+    row = {"preset": name, "seed": seed, "trials": len(truth)}
+    for tag, ests in (("fixed", fixed), ("coadapt", co)):
+        cols = [np.array([getattr(e, c) for e in ests]) for c in ("fme_mean", "fme_lo", "fme_hi")]
+        row[f"rmse_{tag}"], row[f"coverage_{tag}"] = score(truth, *cols)
+    k240 = min(239, len(co) - 1)
+    row["gamma_true"] = true_gamma
+    row["gamma_240"] = float(co[k240].params_mean[g])
+    row["gamma_240_lo"] = float(co[k240].params_lo[g])
+    row["gamma_240_hi"] = float(co[k240].params_hi[g])
+    row["gamma_last"] = float(co[-1].params_mean[g])
+    row["samples_per_s_fixed"], row["samples_per_s_coadapt"] = v_fixed, v_co
+    print(f"{name} seed {seed}: fixed RMSE {row['rmse_fixed']:.4f} coverage {row['coverage_fixed']:.3f} | "
+          f"co-adapted RMSE {row['rmse_coadapt']:.4f} coverage {row['coverage_coadapt']:.3f} | gamma "
+          f"true {true_gamma:.4f}, at trial {k240 + 1} {row['gamma_240']:.4f} "
+          f"[{row['gamma_240_lo']:.4f}, {row['gamma_240_hi']:.4f}], last {row['gamma_last']:.4f} | "
+          f"speed {v_fixed:.0f} / {v_co:.0f} samples/s", flush=True)
+    return row
+
+
 def main():
     names = ["default"] + [n for n in preset_names() if n.startswith("kamboj2024-s")]
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -101,6 +135,7 @@ def main():
                     help=f"parameters learned, of {','.join(PARAM_NAMES)}")
     ap.add_argument("--discount", type=float, default=CoadaptSettings().discount)
     ap.add_argument("--spread-floor", type=float, default=CoadaptSettings().spread_floor)
+    ap.add_argument("--gauge-floor", type=float, default=CoadaptSettings().gauge_floor)
     ap.add_argument("--prior-shrink", type=float, default=PRIOR_SHRINK,
                     help="shrinkage of the parameter prior's correlation towards independence, "
                     "in (0, 1]; 1: independent log-normals")
@@ -120,38 +155,17 @@ def main():
     prior = population_prior(POPULATION, shrink=args.prior_shrink)
     settings = FilterSettings(n_particles=args.particles)
     co_settings = CoadaptSettings(learn=tuple(args.learn.split(",")), discount=args.discount,
-                                  spread_floor=args.spread_floor)
-    g = PARAM_NAMES.index("gamma")
+                                  spread_floor=args.spread_floor, gauge_floor=args.gauge_floor)
     rows = []
-    for name in args.presets.split(","):
-        true_gamma = load_preset(name).params.gamma
-        for seed in range(args.first_seed, args.first_seed + args.seeds):
-            mapping, trials, truth = record(name, seed, args.trials)
-            common = (pooled.w_hat0(mapping.W), mapping.phi, mapping.W, mapping.C)
-            fixed, v_fixed = run_filter(ParticleFilter(pooled.params, *common, settings, seed), trials)
-            co, v_co = run_filter(CoadaptiveFilter(pooled.params, *common, prior, settings, co_settings,
-                                                   seed), trials)
-            row = {"preset": name, "seed": seed, "trials": len(truth)}
-            for tag, ests in (("fixed", fixed), ("coadapt", co)):
-                cols = [np.array([getattr(e, c) for e in ests]) for c in ("fme_mean", "fme_lo", "fme_hi")]
-                row[f"rmse_{tag}"], row[f"coverage_{tag}"] = score(truth, *cols)
-            k240 = min(239, len(co) - 1)
-            row["gamma_true"] = true_gamma
-            row["gamma_240"] = float(co[k240].params_mean[g])
-            row["gamma_240_lo"] = float(co[k240].params_lo[g])
-            row["gamma_240_hi"] = float(co[k240].params_hi[g])
-            row["gamma_last"] = float(co[-1].params_mean[g])
-            row["samples_per_s_fixed"], row["samples_per_s_coadapt"] = v_fixed, v_co
-            rows.append(row)
-            print(f"{name} seed {seed}: fixed RMSE {row['rmse_fixed']:.4f} coverage {row['coverage_fixed']:.3f} | "
-                  f"co-adapted RMSE {row['rmse_coadapt']:.4f} coverage {row['coverage_coadapt']:.3f} | gamma "
-                  f"true {true_gamma:.4f}, at trial {k240 + 1} {row['gamma_240']:.4f} "
-                  f"[{row['gamma_240_lo']:.4f}, {row['gamma_240_hi']:.4f}], last {row['gamma_last']:.4f} | "
-                  f"speed {v_fixed:.0f} / {v_co:.0f} samples/s", flush=True)
-    with open(args.csv, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    with open(args.csv, "w", newline="") as fh:  # each session's row as it is done: a killed run keeps them
+        out = csv.DictWriter(fh, fieldnames=FIELDS)
+        out.writeheader()
+        for name in args.presets.split(","):
+            for seed in range(args.first_seed, args.first_seed + args.seeds):
+                row = session_row(name, seed, args.trials, pooled, prior, settings, co_settings)
+                rows.append(row)
+                out.writerow(row)
+                fh.flush()
     print(f"wrote {args.csv}")
     print_table(rows)
 

@@ -51,6 +51,7 @@ def main():
                     help="centre of the parameter prior (its spread is the population's)")
     ap.add_argument("--discount", type=float, default=CoadaptSettings().discount)
     ap.add_argument("--spread-floor", type=float, default=CoadaptSettings().spread_floor)
+    ap.add_argument("--gauge-floor", type=float, default=CoadaptSettings().gauge_floor)
     ap.add_argument("--outlier-dof", type=float, default=CoadaptSettings().outlier_dof)
     ap.add_argument("--noisy-learning", action="store_true", help="expected_learning = False")
     ap.add_argument("--trial-drift", type=float, default=FilterSettings().trial_drift)
@@ -67,7 +68,8 @@ def main():
     f = CoadaptiveFilter(base, pooled.w_hat0(mapping.W), mapping.phi, mapping.W, mapping.C, prior,
                          FilterSettings(n_particles=args.particles, trial_drift=args.trial_drift),
                          CoadaptSettings(learn=tuple(args.learn.split(",")), discount=args.discount,
-                                         spread_floor=args.spread_floor, outlier_dof=args.outlier_dof,
+                                         spread_floor=args.spread_floor, gauge_floor=args.gauge_floor,
+                                         outlier_dof=args.outlier_dof,
                                          expected_learning=not args.noisy_learning),
                          seed=args.filter_seed)
     print("true     " + " ".join(f"{n} {v:.3g}" for n, v in zip(PARAM_NAMES, true.as_array())))

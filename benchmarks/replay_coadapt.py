@@ -46,6 +46,7 @@ def main():
     ap.add_argument("--learn", default=",".join(CoadaptSettings().learn))
     ap.add_argument("--discount", type=float, default=CoadaptSettings().discount)
     ap.add_argument("--spread-floor", type=float, default=CoadaptSettings().spread_floor)
+    ap.add_argument("--gauge-floor", type=float, default=CoadaptSettings().gauge_floor)
     ap.add_argument("--prior", default="preset", help='W_hat(0) prior of both filters: "preset" or "rotation"')
     ap.add_argument("--prior-shrink", type=float, default=PRIOR_SHRINK,
                     help="shrinkage of the parameter prior's correlation towards independence, "
@@ -60,7 +61,7 @@ def main():
     pooled = mean_model(list(POPULATION))
     settings = FilterSettings(n_particles=args.particles, sigma_rad=args.sigma_rad, prior=args.prior)
     co_settings = CoadaptSettings(learn=tuple(args.learn.split(",")), discount=args.discount,
-                                  spread_floor=args.spread_floor)
+                                  spread_floor=args.spread_floor, gauge_floor=args.gauge_floor)
     prior = population_prior(POPULATION, shrink=args.prior_shrink)
     filters = {
         "fixed (own fit s01)": ParticleFilter(own.params, own.w_hat0(W), phi, W, C, settings, seed=args.seed),

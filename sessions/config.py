@@ -53,6 +53,7 @@ BOUNDS = {
     "estimator.max_gap_steps": (int, 1, 10000, False),
     "estimator.coadapt_discount": (float, 1.0 / 3.0, 1.0, True),
     "estimator.coadapt_spread_floor": (float, 0.0, 1.0, False),
+    "estimator.coadapt_gauge_floor": (float, 0.0, 1.0, False),
     "estimator.outlier_dof": (float, 0.0, 1e6, True),
 }
 
@@ -101,7 +102,8 @@ def _pseudonym_rule(value) -> str | None:
 POPULATION = tuple(f"kamboj2024-s0{i}" for i in range(1, 7))
 #: ``[estimator]`` keys of the co-adaptation (``coadapt = true``) -> CoadaptSettings field.
 COADAPT_FIELDS = {"coadapt_params": "learn", "coadapt_discount": "discount",
-                  "coadapt_spread_floor": "spread_floor", "outlier_dof": "outlier_dof"}
+                  "coadapt_spread_floor": "spread_floor", "coadapt_gauge_floor": "gauge_floor",
+                  "outlier_dof": "outlier_dof"}
 
 
 def _estimator_schema() -> tuple[dict, dict]:

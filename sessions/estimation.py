@@ -22,6 +22,7 @@ Keys of ``[estimator]`` (defaults in resources/default_config.toml; docs/estimat
 | coadapt_population | presets whose parameters form the prior population (the six published fits) |
 | coadapt_discount | Liu-West discount delta of the parameter move |
 | coadapt_spread_floor | smallest SD of a learned log parameter the move scales from |
+| coadapt_gauge_floor | smallest SD of the move along the gauge of eta, mu and k_P |
 | outlier_dof | degrees of freedom of the Student-t likelihood (robust to glove spikes) |
 """
 from __future__ import annotations

@@ -105,7 +105,8 @@ class CoadaptSettings:
     stay at the filter model's value); discount: Liu-West discount delta in (0, 1], the shrinkage
     a = (3 delta - 1) / (2 delta) (1: no move); spread_floor: smallest SD of a learned log
     parameter the move scales from (log units, >= 0), so a cloud whose weight fell on one
-    particle can spread again; outlier_dof: degrees of freedom nu of the Student-t likelihood
+    particle can spread again; gauge_floor: the same along the gauge of eta, mu and k_P (SD of
+    the logs along its unit direction, coadapt_kernels.floor_along_gauge; 0: none); outlier_dof: degrees of freedom nu of the Student-t likelihood
     (> 0; inf: Gaussian); expected_learning: W_hat learns from the expected d d^T (the particle's
     noise-free d plus the variance the perceptual noise adds, module coadapt_kernels) instead of
     from a private noise draw per particle, which the weights would punish as W_hat jitter
@@ -114,6 +115,7 @@ class CoadaptSettings:
     learn: tuple = LEARNED
     discount: float = 0.9
     spread_floor: float = 0.02
+    gauge_floor: float = 0.0
     outlier_dof: float = 4.0
     expected_learning: bool = True
 
@@ -126,8 +128,15 @@ class CoadaptSettings:
             raise EstimatorError(f"discount must be a number in (1/3, 1], got {self.discount!r}")
         if not (np.isfinite(self.spread_floor) and self.spread_floor >= 0):
             raise EstimatorError(f"spread_floor must be a finite number >= 0, got {self.spread_floor!r}")
+        if not (np.isfinite(self.gauge_floor) and self.gauge_floor >= 0):
+            raise EstimatorError(f"gauge_floor must be a finite number >= 0, got {self.gauge_floor!r}")
         if not (self.outlier_dof > 0):  # also NaN
             raise EstimatorError(f"outlier_dof must be a number > 0 (or inf), got {self.outlier_dof!r}")
+
+    @property
+    def gauge_spread(self) -> float:
+        """gauge_floor where eta, mu and k_P are all learned (the gauge moves all three), else 0."""
+        return self.gauge_floor if {"eta", "mu", "k_P"} <= set(self.learn) else 0.0
 
     @property
     def shrink(self) -> float:
@@ -193,7 +202,7 @@ class CoadaptiveFilter(ParticleFilter):
             self._p, self.W, self.D, st.sigma_rad, float(co.outlier_dof), z_obs, x, steps,
             np.asarray(target, dtype=float), w_hat, theta, logw, np.uint64(trial_seed(self.seed, trial)),
             st.trial_drift, st.resample_below * st.n_particles, st.roughening, st.roughening_floor,
-            co.shrink, co.floors(), st.reseed_std, self.w_hat0.reshape(8), co.expected_learning)
+            co.shrink, co.floors(), co.gauge_spread, st.reseed_std, self.w_hat0.reshape(8), co.expected_learning)
         est = self._summarise(trial, w_hat, logw, (ess_of(logw), n_res, n_rec, n_miss, min_ess),
                               theta, n_out)
         with self._lock:

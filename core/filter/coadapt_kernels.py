@@ -62,7 +62,7 @@ from numba import njit
 
 from core.filter.kernels import (block_bounds, block_count, counted, ess_of, normalized_weights, resample_cloud,
                                  sample_seed, weighted_w_stats)
-from core.model import A, DT, ETA, GAMMA, MU, SIGMA_Q, SIGMA_U, synergy_step
+from core.model import A, DT, ETA, GAMMA, K_P, MU, SIGMA_Q, SIGMA_U, synergy_step
 from core.random import normal, seed_state
 
 #: The learnable parameters, in the order of ``theta`` (the first six of HMLParams.as_array).
@@ -181,10 +181,35 @@ def natural_params(theta, fixed, pe):
 
 
 @njit(cache=True, nogil=True)
-def _resample(st, logw, weights, idx, work, state, rough_h, rough_floor, shrink, theta_floor, fixed):
+def floor_along_gauge(cov, floor):
+    """Raise the variance of the log parameters' covariance ``cov`` (6 x 6, in place) along the
+    gauge to at least ``floor^2`` (0: nothing). The gauge (eta -> c eta, mu -> mu / c,
+    k_P -> k_P / sqrt c) is the unit direction u = (0, 1, -1, -1/2, 0, 0) / 1.5 of the logs; the
+    command law cannot see a move along it and only learning tells its points apart (slowly),
+    so a cloud that narrows along it early has mostly lost spread to resampling:
+    ``cov += (floor^2 - u^T cov u) u u^T`` when ``u^T cov u < floor^2``."""
+    if floor <= 0.0:
+        return
+    u = np.zeros(N_THETA)
+    u[ETA], u[MU], u[K_P] = 1.0 / 1.5, -1.0 / 1.5, -0.5 / 1.5
+    v = 0.0
+    for a in range(N_THETA):
+        for b in range(N_THETA):
+            v += u[a] * cov[a, b] * u[b]
+    if v >= floor * floor:
+        return
+    extra = floor * floor - v
+    for a in range(N_THETA):
+        for b in range(N_THETA):
+            cov[a, b] += extra * u[a] * u[b]
+
+
+@njit(cache=True, nogil=True)
+def _resample(st, logw, weights, idx, work, state, rough_h, rough_floor, shrink, theta_floor, gauge_floor,
+              fixed):
     """Systematic resampling of every per-particle array in ``st``; roughening of W_hat and
     the Liu-West move of theta (in place), its covariance at least ``theta_floor^2`` (6) on the
-    diagonal."""
+    diagonal and at least ``gauge_floor^2`` along the gauge (:func:`floor_along_gauge`)."""
     w_hat, s, d, z, pzz, pzs, pss, theta, pe = st
     w_new, s_new, d_new, z_new, pzz_new, pzs_new, pss_new, theta_new, mean8, std8, mean6, cov6, chol6 = work
     n = w_hat.shape[0]
@@ -192,6 +217,7 @@ def _resample(st, logw, weights, idx, work, state, rough_h, rough_floor, shrink,
     weighted_theta_stats(theta, weights, mean6, cov6)
     for a in range(N_THETA):
         cov6[a, a] = max(cov6[a, a], theta_floor[a] * theta_floor[a])
+    floor_along_gauge(cov6, gauge_floor)
     cholesky_psd(cov6, chol6)
     # W_hat, s, d, z and logw exactly as the fixed filter resamples them (the same draws)
     resample_cloud(w_hat, s, d, z, logw, weights, idx, w_new, s_new, d_new, z_new, mean8, std8,
@@ -221,7 +247,7 @@ def _resample(st, logw, weights, idx, work, state, rough_h, rough_floor, shrink,
 @njit(cache=True, nogil=True)
 def coadapt_trial(fixed, W, D, sigma_rad, nu, z_obs, x_obs, steps, target, w_hat, theta, logw,
                   seed, trial_drift, resample_below, rough_h, rough_floor, shrink, theta_floor,
-                  reseed_std, fallback_mean, expected):
+                  gauge_floor, reseed_std, fallback_mean, expected):
     """Run the co-adapted filter over one trial's samples, in place on ``w_hat`` (N x 2 x 4),
     ``theta`` (N x 6, log parameters) and ``logw`` (N). ``fixed`` (8) supplies a and dt.
 
@@ -409,7 +435,8 @@ def coadapt_trial(fixed, W, D, sigma_rad, nu, z_obs, x_obs, steps, target, w_hat
             min_ess = e
         if e < resample_below:
             n_res += 1
-            _resample(st, logw, weights, idx, work, state, rough_h, rough_floor, shrink, theta_floor, fixed)
+            _resample(st, logw, weights, idx, work, state, rough_h, rough_floor, shrink, theta_floor,
+                      gauge_floor, fixed)
     # a particle whose parameters the Euler step cannot integrate (W_hat overflowed to NaN) has
     # weight 0; it must not reach the next trial or the summaries: resample it away
     n_bad = 0
@@ -422,5 +449,6 @@ def coadapt_trial(fixed, W, D, sigma_rad, nu, z_obs, x_obs, steps, target, w_hat
             n_bad += 1
     if 0 < n_bad < n:
         n_res += 1
-        _resample(st, logw, weights, idx, work, state, rough_h, rough_floor, shrink, theta_floor, fixed)
+        _resample(st, logw, weights, idx, work, state, rough_h, rough_floor, shrink, theta_floor, gauge_floor,
+                  fixed)
     return n_res, n_rec, n_miss, min_ess, n_out

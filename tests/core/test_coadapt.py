@@ -13,8 +13,8 @@ from core.errors import EstimatorError
 from core.filter import FilterSettings, ParticleFilter
 from core.filter.coadapt import PARAM_NAMES, CoadaptSettings, CoadaptiveFilter, ParamPrior
 from core.filter import coadapt_kernels
-from core.filter.coadapt_kernels import (cholesky_psd, liu_west_move, natural_params, student_t_logpdf,
-                                          weighted_theta_stats)
+from core.filter.coadapt_kernels import (cholesky_psd, floor_along_gauge, liu_west_move, natural_params,
+                                          student_t_logpdf, weighted_theta_stats)
 from core.filter.kernels import systematic_indices
 from core.model import HMLParams, synergy_step
 from core.random import seed_state
@@ -136,7 +136,7 @@ def test_a_resampling_moves_w_hat_along_the_gauge_with_eta():
     idx = np.empty(n, dtype=np.int64)
     state = np.empty(4, dtype=np.uint64)
     seed_state(4, state)
-    coadapt_kernels._resample(st, logw, np.empty(n), idx, work, state, 0.0, 0.0, 0.9, np.zeros(6), fixed)
+    coadapt_kernels._resample(st, logw, np.empty(n), idx, work, state, 0.0, 0.0, 0.9, np.zeros(6), 0.0, fixed)
     eta = coadapt_kernels.ETA
     np.testing.assert_allclose(np.sqrt(pe[:, eta])[:, None, None] * w_hat,
                                np.sqrt(np.exp(old_theta[idx, eta]))[:, None, None] * old_w[idx], rtol=1e-12)
@@ -292,6 +292,32 @@ def test_repeats_for_a_seed_and_a_checkpoint_continues_exactly(session):
     w_hat, params, weights = fresh.params_cloud()
     assert params.shape == (300, 6) and weights.sum() == pytest.approx(1.0)
     np.testing.assert_allclose(weights @ params, rest[-1].params_mean)
+
+
+def test_the_gauge_floor_widens_the_move_along_the_gauge_alone():
+    """A covariance narrow along the gauge (eta up by c, mu down by c, k_P down by sqrt c) gets
+    exactly floor^2 there; every direction orthogonal to the gauge keeps its variance; a wide
+    one, or floor 0, is left as it is. Checked with NumPy's projections."""
+    rng = np.random.default_rng(5)
+    u = np.array([0.0, 1.0, -1.0, -0.5, 0.0, 0.0]) / 1.5
+    ortho = np.linalg.svd(u[None, :])[2][1:]  # 5 unit directions orthogonal to u
+    basis = np.vstack([u, ortho])
+    lower = np.tril(rng.standard_normal((6, 6)) * 0.1)
+    lower[0, 0] = 0.01  # 0.01 SD along the gauge, correlated with the other directions
+    cov = basis.T @ lower @ lower.T @ basis
+    out = cov.copy()
+    floor_along_gauge(out, 0.2)
+    assert u @ cov @ u == pytest.approx(1e-4, rel=1e-9)
+    assert u @ out @ u == pytest.approx(0.04, rel=1e-12)
+    np.testing.assert_allclose(ortho @ out @ ortho.T, ortho @ cov @ ortho.T, atol=1e-15)
+    for floor in (0.0, 0.005):
+        same = cov.copy()
+        floor_along_gauge(same, floor)
+        np.testing.assert_array_equal(same, cov)
+    assert CoadaptSettings(gauge_floor=0.2).gauge_spread == 0.2
+    assert CoadaptSettings(gauge_floor=0.2, learn=("gamma", "eta", "mu")).gauge_spread == 0.0
+    with pytest.raises(EstimatorError, match="gauge_floor"):
+        CoadaptSettings(gauge_floor=-0.1)
 
 
 def test_parameters_not_learned_stay_at_the_models_values_and_bad_settings_raise(session):

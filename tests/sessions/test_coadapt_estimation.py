@@ -30,9 +30,10 @@ def config(**extra):
 def test_coadapt_is_off_by_default_and_reads_its_keys():
     assert make_estimator(resolve({})).coadapt is None
     est = make_estimator(config(**{"estimator.coadapt_params": ["gamma", "k_P"],
-                                   "estimator.coadapt_discount": 0.9, "estimator.outlier_dof": 7.0}))
+                                   "estimator.coadapt_discount": 0.9, "estimator.outlier_dof": 7.0,
+                                   "estimator.coadapt_gauge_floor": 0.3}))
     assert est.coadapt.learn == ("gamma", "k_P") and est.coadapt.discount == 0.9
-    assert est.coadapt.outlier_dof == 7.0
+    assert est.coadapt.outlier_dof == 7.0 and est.coadapt.gauge_floor == 0.3
     # the prior is the spread of the six published fits, computed here independently
     logs = np.log([load_preset(n).params.as_array()[:6] for n in POPULATION])
     np.testing.assert_allclose(est.prior.log_mean, logs.mean(axis=0))
@@ -48,6 +49,8 @@ def test_coadapt_is_off_by_default_and_reads_its_keys():
     ("estimator.coadapt_discount", 0.1),
     ("estimator.coadapt_discount", "high"),
     ("estimator.coadapt_spread_floor", -1.0),
+    ("estimator.coadapt_gauge_floor", -0.1),
+    ("estimator.coadapt_gauge_floor", 2.0),
     ("estimator.outlier_dof", 0.0),
     ("estimator.coadapt_population", ["kamboj2024-s01"]),
     ("estimator.coadapt_population", ["kamboj2024-s01", "nobody"]),
