@@ -27,7 +27,9 @@ from sessions.runner import ResumePoint
 from sessions.simulate import Session, build_session, make_glove
 
 COPIED_GROUPS = ("calibration", "trials", "decisions", "truth", "estimates", "events")
-#: Groups a resume rebuilds the session from: a damaged chunk in one of them refuses the resume.
+#: Groups a resume rebuilds the session from: a damaged chunk in one of them refuses the resume
+#: (a last flush cut off by a kill does not: the rows before it are whole, and the resume
+#: continues after the last trial whose rows all reached the file).
 RESUMED_FROM = ("calibration", "stream", "trials", "decisions", "truth")
 
 
@@ -82,7 +84,7 @@ def resume_session(old: str | Path, new: str | Path, estimator=None, subscribers
     d = read_session(old)
     if d.attrs.get("status") == "completed":
         raise SessionFileError(f"{old} is a completed session; there is nothing to resume")
-    lost = [p for p in d.problems if p.split("/")[0] in RESUMED_FROM]
+    lost = [p for p in d.problems if p.split("/")[0] in RESUMED_FROM and p not in d.tail_cuts]
     if lost:  # the continuation would be built on rows that are not there
         raise SessionFileError(f"{old} has damaged parts a resume needs ({'; '.join(lost)}); "
                                "`curriculum-console inspect` shows what is left of it")
@@ -92,10 +94,15 @@ def resume_session(old: str | Path, new: str | Path, estimator=None, subscribers
     stream = _kept_stream(d, n_done)
     t_last = float(stream["t"][-1]) if stream is not None else 0.0
     source = make_glove(config)
+    # one /truth row per completed trial: a row whose trial row never reached the file is dropped
+    truth = {k: v[:n_done] for k, v in d.tables["truth"].items()} if d.rows("truth") else None
     if isinstance(source, SimulatedParticipant):  # its hidden state from the file
-        truth = d.tables.get("truth")
+        if n_done and (truth is None or len(truth["w_hat"]) < n_done):
+            raise SessionFileError(f"{old} holds the simulated participant's state after only "
+                                   f"{d.rows('truth')} of its {n_done} completed trials (/truth); "
+                                   "it cannot be resumed, start a new session")
         source.restore(np.random.SeedSequence([int(config["session.seed"]), 104729, n_done]),
-                       truth["w_hat"][-1] if truth is not None and d.rows("truth") else None,
+                       truth["w_hat"][-1] if truth is not None else None,
                        stream["q"][-1] if stream is not None else None, t_last)
     session = build_session(config, new, estimator=estimator, subscribers=subscribers, source=source,
                             resume=ResumePoint(_mapping(d), tuple(history), estimator_state=d),
@@ -107,7 +114,7 @@ def resume_session(old: str | Path, new: str | Path, estimator=None, subscribers
     if stream is not None:
         w.append("stream", **stream)
     for group in COPIED_GROUPS:
-        table = d.tables.get(group)
+        table = truth if group == "truth" else d.tables.get(group)
         if table:
             if group == "decisions":
                 table = {k: v[: d.rows("trials")] for k, v in table.items()}

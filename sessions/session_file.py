@@ -353,13 +353,21 @@ class SessionWriter:
 @dataclass
 class SessionData:
     """A session file as read back: ``attrs``, ``tables`` (group -> column -> array, columns
-    cut to equal length), ``fixed`` datasets, and ``problems`` found while reading."""
+    cut to equal length), ``fixed`` datasets, and ``problems`` found while reading;
+    ``tail_cuts``: those of the problems that are only a last flush cut off by a kill, whose
+    rows are dropped while every row before is kept (nothing else is missing)."""
 
     path: Path
     attrs: dict
     tables: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
     fixed: dict[str, np.ndarray] = field(default_factory=dict)
     problems: list[str] = field(default_factory=list)
+    tail_cuts: list[str] = field(default_factory=list)
+
+    def tail_cut(self, message: str) -> None:
+        """Record a problem that is a cut-off last flush (in problems and in tail_cuts)."""
+        self.problems.append(message)
+        self.tail_cuts.append(message)
 
     def rows(self, group: str) -> int:
         cols = self.tables.get(group, {})
@@ -510,14 +518,14 @@ def _read_group(node, group: str, data: SessionData) -> None:
                 data.problems.append(f"{group}/{col}: rows {ranges} are lost (a chunk fails its "
                                      "checksum); the other rows are read normally")
             if salvaged is not None:
-                data.problems.append(f"{group}/{col}: the last write was cut off by a kill; the "
-                                     f"{salvaged} rows flushed before it are kept (verified by the "
-                                     "chunk's checksum), the rows of that flush are dropped")
+                data.tail_cut(f"{group}/{col}: the last write was cut off by a kill; the "
+                              f"{salvaged} rows flushed before it are kept (verified by the "
+                              "chunk's checksum), the rows of that flush are dropped")
         if ds.maxshape and ds.maxshape[0] is None:
             written = written_rows(ds, value)
             if written is not None:
-                data.problems.append(f"{group}/{col}: rows from {written} on were never written (a "
-                                     "flush cut off by a kill); the rows before are kept")
+                data.tail_cut(f"{group}/{col}: rows from {written} on were never written (a "
+                              "flush cut off by a kill); the rows before are kept")
                 value = value[:written]
             if ds.dtype == STR:
                 value = np.array([v.decode() if isinstance(v, bytes) else v for v in value], dtype=object)
@@ -527,6 +535,6 @@ def _read_group(node, group: str, data: SessionData) -> None:
     if table:
         n = min(len(v) for v in table.values())
         if any(len(v) != n for v in table.values()):
-            data.problems.append(f"/{group} columns have unequal lengths (a flush was cut "
-                                 f"off); {n} complete rows kept")
+            data.tail_cut(f"/{group} columns have unequal lengths (a flush was cut "
+                          f"off); {n} complete rows kept")
         data.tables[group] = {k: v[:n] for k, v in table.items()}

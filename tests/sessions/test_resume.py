@@ -91,3 +91,34 @@ def test_resuming_a_glove_session_needs_an_explicit_choice(tmp_path):
     d = read_session(tmp_path / "new.h5")
     assert d.rows("trials") == 12 and d.attrs["glove"].startswith("replay of recording.h5")
     np.testing.assert_array_equal(d.tables["estimates"]["trial"], np.arange(12))
+
+
+def test_a_last_flush_cut_off_by_a_kill_is_resumed_and_damage_is_refused(tmp_path):
+    """A kill that cut the last flush of /truth short (its rows never written; seen in CI as
+    kill -9 landed inside a flush) leaves every earlier row whole: the resume continues after
+    the 4 completed trials from the participant's state after trial 3. A flipped chunk in
+    /stream (rows lost in the middle) is still refused, naming the part."""
+    import h5py
+
+    config = resolve(SMALL)
+    old = tmp_path / "old.h5"
+    before = aborted_after(config, old, 4)
+    with h5py.File(old, "r+") as f:  # the cut flush: /truth grown by a row that was never written
+        for column in ("w_hat", "fme"):
+            f["truth"][column].resize(before.rows("truth") + 1, axis=0)
+    cut = read_session(old)
+    assert cut.problems and cut.problems == cut.tail_cuts and cut.rows("truth") == 4
+    session = resume_session(old, tmp_path / "new.h5", estimator=make_estimator(config))
+    np.testing.assert_array_equal(session.source.w_hat, before.tables["truth"]["w_hat"][3])
+    assert session.runner.run() == "completed"
+    d = read_session(tmp_path / "new.h5")
+    assert d.rows("trials") == 12 and d.rows("truth") == 12 and d.problems == []
+    np.testing.assert_array_equal(d.tables["truth"]["w_hat"][:4], before.tables["truth"]["w_hat"])
+
+    with h5py.File(old, "r") as f:
+        offset = f["stream/q"].id.get_chunk_info(0).byte_offset
+    raw = bytearray(old.read_bytes())
+    raw[offset + 100] ^= 0x55
+    old.write_bytes(bytes(raw))
+    with pytest.raises(SessionFileError, match=r"damaged parts a resume needs \(stream/q: rows 0-"):
+        resume_session(old, tmp_path / "again.h5", estimator=make_estimator(config))
