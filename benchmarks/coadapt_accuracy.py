@@ -89,15 +89,9 @@ def print_table(rows):
               f"{float(r[0]['gamma_true']):.4f} | {mean('gamma_240'):.4f} | {ok}/{len(r)} | {held}/{len(r)} |")
 
 
-#: The columns of the per-session CSV.
-FIELDS = ("preset", "seed", "trials", "rmse_fixed", "coverage_fixed", "rmse_coadapt", "coverage_coadapt",
-          "gamma_true", "gamma_240", "gamma_240_lo", "gamma_240_hi", "gamma_last", "samples_per_s_fixed",
-          "samples_per_s_coadapt")
-
-
 def session_row(name, seed, n_trials, pooled, prior, settings, co_settings) -> dict:
-    """Record one session of preset ``name`` and filter it with both filters; its CSV row
-    (FIELDS), printed as well."""
+    """Record one session of preset ``name`` and filter it with both filters; its CSV row,
+    printed as well."""
     g = PARAM_NAMES.index("gamma")
     true_gamma = load_preset(name).params.gamma
     mapping, trials, truth = record(name, seed, n_trials)
@@ -158,11 +152,13 @@ def main():
                                   spread_floor=args.spread_floor, gauge_floor=args.gauge_floor)
     rows = []
     with open(args.csv, "w", newline="") as fh:  # each session's row as it is done: a killed run keeps them
-        out = csv.DictWriter(fh, fieldnames=FIELDS)
-        out.writeheader()
+        out = None
         for name in args.presets.split(","):
             for seed in range(args.first_seed, args.first_seed + args.seeds):
                 row = session_row(name, seed, args.trials, pooled, prior, settings, co_settings)
+                if out is None:  # the columns are the first row's
+                    out = csv.DictWriter(fh, fieldnames=list(row))
+                    out.writeheader()
                 rows.append(row)
                 out.writerow(row)
                 fh.flush()

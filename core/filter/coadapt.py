@@ -106,8 +106,8 @@ class CoadaptSettings:
     a = (3 delta - 1) / (2 delta) (1: no move); spread_floor: smallest SD of a learned log
     parameter the move scales from (log units, >= 0), so a cloud whose weight fell on one
     particle can spread again; gauge_floor: the same along the gauge of eta, mu and k_P (SD of
-    the logs along its unit direction, coadapt_kernels.floor_along_gauge; 0: none); outlier_dof: degrees of freedom nu of the Student-t likelihood
-    (> 0; inf: Gaussian); expected_learning: W_hat learns from the expected d d^T (the particle's
+    the logs along its unit direction, coadapt_kernels.floor_along_gauge; 0: none); outlier_dof:
+    degrees of freedom nu of the Student-t likelihood (> 0; inf: Gaussian); expected_learning: W_hat learns from the expected d d^T (the particle's
     noise-free d plus the variance the perceptual noise adds, module coadapt_kernels) instead of
     from a private noise draw per particle, which the weights would punish as W_hat jitter
     (False: the fixed filter's noisy learning, for comparison)."""
@@ -202,7 +202,8 @@ class CoadaptiveFilter(ParticleFilter):
             self._p, self.W, self.D, st.sigma_rad, float(co.outlier_dof), z_obs, x, steps,
             np.asarray(target, dtype=float), w_hat, theta, logw, np.uint64(trial_seed(self.seed, trial)),
             st.trial_drift, st.resample_below * st.n_particles, st.roughening, st.roughening_floor,
-            co.shrink, co.floors(), co.gauge_spread, st.reseed_std, self.w_hat0.reshape(8), co.expected_learning)
+            co.shrink, co.floors(), co.gauge_spread, st.reseed_std, self.w_hat0.reshape(8),
+            co.expected_learning)
         est = self._summarise(trial, w_hat, logw, (ess_of(logw), n_res, n_rec, n_miss, min_ess),
                               theta, n_out)
         with self._lock:
