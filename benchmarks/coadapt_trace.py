@@ -16,7 +16,7 @@ at the end the run's RMSE and band coverage.
     python benchmarks/coadapt_trace.py [--preset kamboj2024-s01] [--seed 3] [--filter-seed 1]
         [--particles 1000] [--learn gamma,sigma_q] [--others truth|mean] [--centre population|truth]
         [--discount 0.9] [--spread-floor 0.02] [--outlier-dof 4] [--noisy-learning]
-        [--trial-drift 0.003] [--quiet]
+        [--trial-drift 0.003] [--resample-below 0.5] [--quiet]
 """
 from __future__ import annotations
 
@@ -55,6 +55,8 @@ def main():
     ap.add_argument("--outlier-dof", type=float, default=CoadaptSettings().outlier_dof)
     ap.add_argument("--noisy-learning", action="store_true", help="expected_learning = False")
     ap.add_argument("--trial-drift", type=float, default=FilterSettings().trial_drift)
+    ap.add_argument("--resample-below", type=float, default=FilterSettings().resample_below,
+                    help="resample when the ESS falls below this fraction of N")
     ap.add_argument("--quiet", action="store_true", help="print only the RMSE and coverage")
     args = ap.parse_args()
 
@@ -66,7 +68,8 @@ def main():
     mapping, trials, truth = record(args.preset, args.seed, args.trials)
     base = true if args.others == "truth" else pooled.params
     f = CoadaptiveFilter(base, pooled.w_hat0(mapping.W), mapping.phi, mapping.W, mapping.C, prior,
-                         FilterSettings(n_particles=args.particles, trial_drift=args.trial_drift),
+                         FilterSettings(n_particles=args.particles, trial_drift=args.trial_drift,
+                                        resample_below=args.resample_below),
                          CoadaptSettings(learn=tuple(args.learn.split(",")), discount=args.discount,
                                          spread_floor=args.spread_floor, gauge_floor=args.gauge_floor,
                                          outlier_dof=args.outlier_dof,
