@@ -16,7 +16,7 @@ share one preset's seeds.
 
     python benchmarks/coadapt_accuracy.py [--presets default,kamboj2024-s01,...] [--seeds 5]
         [--first-seed 1] [--trials 480] [--particles 4000] [--learn gamma,eta,k_P]
-        [--discount 0.9] [--prior-shrink 0.2] [--csv coadapt_accuracy.csv]
+        [--discount 0.9] [--prior-shrink 0.2] [--prior-widen 1] [--csv coadapt_accuracy.csv]
     python benchmarks/coadapt_accuracy.py --table a.csv,b.csv
 """
 from __future__ import annotations
@@ -130,6 +130,8 @@ def main():
     ap.add_argument("--discount", type=float, default=CoadaptSettings().discount)
     ap.add_argument("--spread-floor", type=float, default=CoadaptSettings().spread_floor)
     ap.add_argument("--gauge-floor", type=float, default=CoadaptSettings().gauge_floor)
+    ap.add_argument("--prior-widen", type=float, default=1.0,
+                    help="the parameter prior's SDs times this (the six fits' spread: 1)")
     ap.add_argument("--prior-shrink", type=float, default=PRIOR_SHRINK,
                     help="shrinkage of the parameter prior's correlation towards independence, "
                     "in (0, 1]; 1: independent log-normals")
@@ -146,7 +148,7 @@ def main():
         return
 
     pooled = mean_model(list(POPULATION))
-    prior = population_prior(POPULATION, shrink=args.prior_shrink)
+    prior = population_prior(POPULATION, shrink=args.prior_shrink, widen=args.prior_widen)
     settings = FilterSettings(n_particles=args.particles)
     co_settings = CoadaptSettings(learn=tuple(args.learn.split(",")), discount=args.discount,
                                   spread_floor=args.spread_floor, gauge_floor=args.gauge_floor)

@@ -89,13 +89,23 @@ class DecisionScheduler:
         future.set_result((decision, 0.0))
         return future
 
-    def take(self, k: int, current: int, future: cf.Future | None) -> tuple[Decision, float, float]:
+    def take(self, k: int, current: int, future: cf.Future | None,
+             planned_beside_s: float = 0.0) -> tuple[Decision, float, float]:
         """The decision for trial k, waiting at most the deadline, otherwise the fallback:
-        (decision, planning_ms, waited_ms)."""
-        deadline = self.deadline_s
+        (decision, planning_ms, waited_ms).
+
+        ``planned_beside_s`` (s): on a virtual clock, the glove time of the trial the plan ran
+        beside. A real session gives a planning-ahead curriculum that trial's duration plus the
+        deadline; the virtual clock plays the trial in a few milliseconds, so the wait gets
+        that duration on top of the deadline, and the planner (and the filter whose belief it
+        waits for) has the time it would have had in real time. Without it a co-adapted filter
+        at 4000 particles (about 80 ms a trial) fell behind the virtual game, and every later
+        plan waited for its belief past the deadline: 58 of 60 SNMPC decisions were fallbacks."""
         t = time.perf_counter()
         if future is None:
             future = self.submit(k, current, deferred=False)
+            planned_beside_s = 0.0  # planned only now: a real session gives it the deadline alone
+        deadline = self.deadline_s + planned_beside_s
         planning_ms = np.nan
         name = self.curriculum.name
         fallback = self.curriculum.fallback
@@ -109,7 +119,9 @@ class DecisionScheduler:
             if future.cancelled() or future.cancel():  # never started: an earlier plan ran late
                 why = "is still busy with an earlier plan that missed its deadline"
             else:
-                why = f"missed the {deadline:g} s deadline"
+                why = f"missed the {self.deadline_s:g} s deadline" + (
+                    f" (plus the {planned_beside_s:.2f} s of the trial it was planned beside)"
+                    if planned_beside_s > 0 else "")
                 self._late = future
             self.log("warning", f"curriculum '{name}' {why} for trial {k + 1}; "
                      f"the {fallback} fallback chose the target")

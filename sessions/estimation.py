@@ -221,10 +221,10 @@ def coadapt_from_table(table: dict) -> tuple[CoadaptSettings | None, tuple[str, 
     return (settings if values["coadapt"] else None), tuple(values["coadapt_population"])
 
 
-def population_prior(names, config=None, shrink: float = PRIOR_SHRINK) -> ParamPrior:
+def population_prior(names, config=None, shrink: float = PRIOR_SHRINK, widen: float = 1.0) -> ParamPrior:
     """The parameter prior of the presets ``names`` (their spread, :meth:`ParamPrior.population`,
-    the correlation shrunk by ``shrink``); ConfigError naming ``estimator.coadapt_population``
-    for an unknown preset."""
+    the correlation shrunk by ``shrink``, the SDs times ``widen``); ConfigError naming
+    ``estimator.coadapt_population`` for an unknown preset."""
     fits = []
     for name in names:
         try:
@@ -232,7 +232,7 @@ def population_prior(names, config=None, shrink: float = PRIOR_SHRINK) -> ParamP
             fits.append(load_preset(name, text).params)
         except ConfigError as exc:
             raise setting_error("estimator.coadapt_population", f"names no usable preset: {exc}") from None
-    return ParamPrior.population(fits, shrink=shrink)
+    return ParamPrior.population(fits, widen=widen, shrink=shrink)
 
 
 def make_estimator(config) -> ParticleFilterEstimator | None:

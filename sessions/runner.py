@@ -457,6 +457,7 @@ class SessionRunner:
         if self._resume_point is not None and self.history:
             k, current = self.history[-1].index + 1, self.history[-1].target
         future = self.decisions.submit(k, current)
+        planned_beside_s = 0.0  # virtual clock: glove s of the trial the next plan runs beside
         breaks_done = set()
         while k < total:
             block = k // self.per_block
@@ -464,10 +465,12 @@ class SessionRunner:
                 breaks_done.add(block)  # once, even when the block's first trial is repeated
                 self._block_break(block)
             self._wait_while_paused(self.config["glove.read_timeout_s"])
-            decision, planning_ms, waited_ms = self.decisions.take(k, current, future)
+            decision, planning_ms, waited_ms = self.decisions.take(k, current, future, planned_beside_s)
             target_idx = decision.chosen
             future = self.decisions.submit(k + 1, target_idx) if k + 1 < total else None
             trial, finished = self._run_trial(k, block, current, target_idx)
+            if self.source.virtual_clock and len(trial.t):
+                planned_beside_s = float(trial.t[-1] - trial.t[0])
             self.recorder.decision(k, decision, planning_ms, waited_ms)
             if trial.interrupted:
                 # the same target again, planned from the same place

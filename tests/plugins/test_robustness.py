@@ -94,15 +94,19 @@ def test_garbage_and_inadmissible_targets_are_refused(tmp_path):
 
 def test_a_slow_plugin_misses_the_deadline_and_its_late_answer_is_dropped(tmp_path):
     def slow(context):
-        time.sleep(0.5)
+        time.sleep(1.6)
         return random_decision(context.current, context.seed)
 
-    status, d = run_with(tmp_path, Scripted({2}, slow))
+    # on the virtual clock the wait is the 0.2 s deadline plus the glove time of the trial the
+    # plan ran beside (as in real time), here at most max_trial_s = 1 s: 1.2 s < 1.6 s
+    status, d = run_with(tmp_path, Scripted({2}, slow), **{"protocol.max_trial_s": 1.0})
     dec = check_complete(status, d)
     assert dec["fallback"][2] == 1
-    assert 180 < dec["waited_ms"][2] < 500  # waited the 0.2 s deadline, not the 0.5 s
+    beside_ms = 1e3 * d.tables["trials"]["duration"][1]  # trial 3 was planned beside trial 2
+    assert beside_ms + 180 < dec["waited_ms"][2] < beside_ms + 500  # not the 1.6 s
     warnings = [m for k, m in events(d) if k == "warning"]
-    assert any("missed the 0.2 s deadline for trial 3" in m for m in warnings)
+    assert any(f"missed the 0.2 s deadline (plus the {beside_ms / 1e3:.2f} s of the trial it was planned "
+               "beside) for trial 3" in m for m in warnings)
     # the trials after it may have been given up while the late call ran, never waited out
     assert (dec["waited_ms"][3:] < 400).all()
 
@@ -187,16 +191,18 @@ class Recorder(Curriculum):
 
 
 class CountingEstimator(Estimator):
-    """Lags like a real filter; its belief encodes how many trials it has filtered."""
+    """Lags like a real filter (``delay_s`` a trial); its belief encodes how many trials it has
+    filtered."""
 
-    def __init__(self):
+    def __init__(self, delay_s=0.03):
         self.done = 0
+        self.delay_s = delay_s
 
     def begin(self, mapping, seed):
         self.done = 0
 
     def update(self, trial):
-        time.sleep(0.03)
+        time.sleep(self.delay_s)
         self.done += 1
         return {"w_hat_mean": np.zeros((2, 4)), "w_hat_std": np.zeros((2, 4)), "fme_mean": 1.0,
                 "fme_lo": 1.0, "fme_hi": 1.0, "ess": 1.0}
@@ -212,6 +218,19 @@ def test_planning_ahead_sees_the_trials_before_the_running_one_and_their_belief(
     for k, last, n, b in plugin.seen:
         assert last == k - 2 or (k == 0 and last == -1)  # trial k-1 is running
         assert b == n  # the belief covers exactly the finished trials, however far the filter lags
+
+
+def test_on_the_virtual_clock_a_plan_waiting_for_a_slow_filter_gets_the_time_real_time_gives(tmp_path):
+    """A planning-ahead curriculum that waits for the filter's belief: in real time it has the
+    whole trial beside which it plans, so a filter of 0.3 s a trial keeps up. On the virtual
+    clock the game plays that trial in milliseconds; with the bare 0.2 s deadline every plan
+    was late and every trial the fallback's."""
+    plugin = Recorder(plan_ahead=True)
+    status, d = run_with(tmp_path, plugin, estimator=CountingEstimator(delay_s=0.3))
+    dec = check_complete(status, d)
+    assert not dec["fallback"].any()
+    assert [b for _, _, _, b in plugin.seen] == [n for _, _, n, _ in plugin.seen]  # each saw its belief
+    assert not [m for k, m in events(d) if k == "warning" and "deadline" in m]
 
 
 def test_the_papers_mode_plans_after_the_trial_before_has_ended(tmp_path):
