@@ -6,7 +6,8 @@ population either way: the fixed filter (and so SNMPC) assumes the mean of the s
 co-adapted filter learns the parameters of the `[estimator]` defaults from the population prior
 and SNMPC rolls every Monte Carlo sample out with its particle's own parameters. Same seeds for
 both. Printed per participant and seed: the trial at which the true FME first falls below
---threshold (or "not reached") and the final true FME.
+--threshold (or "not reached"), the final true FME and how many decisions the fallback made
+(a plan late for its deadline; it should be 0, else the run measures the fallback).
 
     python benchmarks/coadapt_snmpc.py [--presets default,kamboj2024-s04] [--seeds 2]
         [--trials 480] [--threshold 0.3] [--particles 500] [--horizon 3]
@@ -48,12 +49,14 @@ def main():
                               "protocol.trials_per_block": min(60, args.trials)})
             for tag, est in (("fixed", ParticleFilterEstimator(pooled, settings)),
                              ("coadapt", ParticleFilterEstimator(pooled, settings, CoadaptSettings(), prior))):
-                fme = run_without_file(config, est)["fme"]
+                run = run_without_file(config, est)
+                fme = run["fme"]
                 below = np.flatnonzero(fme < args.threshold)
                 reached = int(below[0]) + 1 if len(below) else None
                 results.setdefault((name, tag), []).append(reached)
                 print(f"{name} seed {seed} {tag}: trials to FME {args.threshold:g} "
-                      f"{reached if reached else 'not reached'}, final FME {fme[-1]:.3f}", flush=True)
+                      f"{reached if reached else 'not reached'}, final FME {fme[-1]:.3f}, "
+                      f"fallback decisions {int(run['fallback'].sum())}", flush=True)
     print(f"\n| participant | fixed mean model: trials to FME {args.threshold:g} | co-adapted |")
     print("| --- | --- | --- |")
     for name in args.presets.split(","):

@@ -20,7 +20,7 @@ from plugins import registry
 from sessions.config import POPULATION, SessionConfig
 from sessions.gloves import make_glove
 from sessions.resources import preset_text
-from sessions.events import PhaseChanged, TrialFinished
+from sessions.events import DecisionMade, PhaseChanged, TrialFinished
 from sessions.runner import SessionRunner
 from sessions.session_file import SessionWriter, check_free_space, row_bytes
 
@@ -148,9 +148,10 @@ def build_simulated(config: SessionConfig, out: str | Path | None, estimator=Non
 
 def run_without_file(config: SessionConfig, estimator=None) -> dict:
     """Run a simulated session without writing a file; per-trial arrays of the true FME,
-    duration (s), SoT and RE, for studies and benchmarks, and ``fme0``: the true FME when
-    training starts (after familiarization)."""
-    rows = {"fme": [], "duration": [], "sot": [], "re": []}
+    duration (s), SoT, RE and ``fallback`` (1 where the curriculum's fallback chose), for
+    studies and benchmarks, and ``fme0``: the true FME when training starts (after
+    familiarization)."""
+    rows = {"fme": [], "duration": [], "sot": [], "re": [], "fallback": []}
     holder = {}
 
     def on_phase(event):
@@ -163,8 +164,12 @@ def run_without_file(config: SessionConfig, estimator=None) -> dict:
         rows["sot"].append(event.summary.sot)
         rows["re"].append(event.summary.re)
 
+    def on_decision(event):
+        rows["fallback"].append(int(event.decision.fallback))
+
     session = build_simulated(config, None, estimator=estimator,
-                              subscribers=((PhaseChanged, on_phase), (TrialFinished, on_trial)))
+                              subscribers=((PhaseChanged, on_phase), (TrialFinished, on_trial),
+                                           (DecisionMade, on_decision)))
     holder["participant"] = session.source
     session.runner.run()
     return {k: np.array(v) for k, v in rows.items()}

@@ -13,6 +13,7 @@ def test_default_starts_misaligned_and_crosses_fme_02_in_the_papers_window():
     assert all(0.9 <= r["fme0"] <= 1.5 for r in runs)  # sqrt 2 at calibration, less after familiarization
     fme = np.mean([r["fme"] for r in runs], axis=0)
     assert len(fme) == 480
+    assert all(len(r["fallback"]) == 480 and not r["fallback"].any() for r in runs)  # random never falls back
     cross = int(np.flatnonzero(fme < 0.2)[0]) + 1
     assert 200 <= cross <= 450
     durations = np.concatenate([r["duration"] for r in runs]).reshape(2, 8, 60)
