@@ -16,7 +16,7 @@ share one preset's seeds.
 
     python benchmarks/coadapt_accuracy.py [--presets default,kamboj2024-s01,...] [--seeds 5]
         [--first-seed 1] [--trials 480] [--particles 4000] [--learn gamma,eta,k_P]
-        [--discount 0.9] [--prior-shrink 0.2] [--prior-widen 1] [--csv coadapt_accuracy.csv]
+        [--discount 0.9] [--prior-shrink 0.2] [--prior-widen 1] [--prior-gauge-sd 0] [--csv coadapt_accuracy.csv]
     python benchmarks/coadapt_accuracy.py --table a.csv,b.csv
 """
 from __future__ import annotations
@@ -130,6 +130,9 @@ def main():
     ap.add_argument("--discount", type=float, default=CoadaptSettings().discount)
     ap.add_argument("--spread-floor", type=float, default=CoadaptSettings().spread_floor)
     ap.add_argument("--gauge-floor", type=float, default=CoadaptSettings().gauge_floor)
+    ap.add_argument("--prior-gauge-sd", type=float, default=0.0,
+                    help="raise the prior's SD along the gauge, given the rest, to this (log units; "
+                    "0: as the fits give it, ParamPrior.widened_along_gauge)")
     ap.add_argument("--prior-widen", type=float, default=1.0,
                     help="the parameter prior's SDs times this (the six fits' spread: 1)")
     ap.add_argument("--prior-shrink", type=float, default=PRIOR_SHRINK,
@@ -149,6 +152,8 @@ def main():
 
     pooled = mean_model(list(POPULATION))
     prior = population_prior(POPULATION, shrink=args.prior_shrink, widen=args.prior_widen)
+    if args.prior_gauge_sd > 0:
+        prior = prior.widened_along_gauge(args.prior_gauge_sd)
     settings = FilterSettings(n_particles=args.particles)
     co_settings = CoadaptSettings(learn=tuple(args.learn.split(",")), discount=args.discount,
                                   spread_floor=args.spread_floor, gauge_floor=args.gauge_floor)

@@ -11,7 +11,7 @@ estimate should follow. Acceptance: the block means of the co-adapted FME estima
 from block to block, and their Spearman correlation with the block means of RE is >= 0.8.
 
     python benchmarks/replay_coadapt.py [--data ../shared/data/kamboj2024_subject01.mat]
-        [--particles 4000] [--sigma-rad 0.01] [--learn gamma,eta,k_P] [--prior-shrink 0.2] [--prior-widen 1]
+        [--particles 4000] [--sigma-rad 0.01] [--learn gamma,eta,k_P] [--prior-shrink 0.2] [--prior-widen 1] [--prior-gauge-sd 0]
         [--out replay_coadapt.png]
 """
 from __future__ import annotations
@@ -48,6 +48,9 @@ def main():
     ap.add_argument("--spread-floor", type=float, default=CoadaptSettings().spread_floor)
     ap.add_argument("--gauge-floor", type=float, default=CoadaptSettings().gauge_floor)
     ap.add_argument("--prior", default="preset", help='W_hat(0) prior of both filters: "preset" or "rotation"')
+    ap.add_argument("--prior-gauge-sd", type=float, default=0.0,
+                    help="raise the prior's SD along the gauge, given the rest, to this (log units; "
+                    "0: as the fits give it, ParamPrior.widened_along_gauge)")
     ap.add_argument("--prior-widen", type=float, default=1.0,
                     help="the parameter prior's SDs times this (the six fits' spread: 1)")
     ap.add_argument("--prior-shrink", type=float, default=PRIOR_SHRINK,
@@ -65,6 +68,8 @@ def main():
     co_settings = CoadaptSettings(learn=tuple(args.learn.split(",")), discount=args.discount,
                                   spread_floor=args.spread_floor, gauge_floor=args.gauge_floor)
     prior = population_prior(POPULATION, shrink=args.prior_shrink, widen=args.prior_widen)
+    if args.prior_gauge_sd > 0:
+        prior = prior.widened_along_gauge(args.prior_gauge_sd)
     filters = {
         "fixed (own fit s01)": ParticleFilter(own.params, own.w_hat0(W), phi, W, C, settings, seed=args.seed),
         "co-adapted (population)": CoadaptiveFilter(pooled.params, own.w_hat0(W), phi, W, C,

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from core.errors import EstimatorError
-from core.filter.coadapt_kernels import N_THETA, coadapt_trial
+from core.filter.coadapt_kernels import GAUGE, N_THETA, coadapt_trial
 from core.filter.kernels import ess_of, normalized_weights
 from core.filter.particle import (FilterEstimate, FilterSettings, ParticleFilter, trial_seed,
                                   weighted_quantile)
@@ -90,6 +90,28 @@ class ParamPrior:
             corr[np.ix_(spread, spread)] = (1.0 - shrink) * r + shrink * np.eye(len(r))
         return cls(tuple(logs.mean(axis=0)), tuple(widen * sd),
                    None if shrink == 1.0 else tuple(map(tuple, corr)))
+
+    def covariance(self) -> np.ndarray:
+        """The covariance of the logs (6 x 6)."""
+        sd = np.asarray(self.log_sd, dtype=float)
+        corr = np.eye(N_THETA) if self.log_corr is None else np.asarray(self.log_corr, dtype=float)
+        return corr * np.outer(sd, sd)
+
+    def widened_along_gauge(self, sd: float) -> "ParamPrior":
+        """This prior with more spread along the gauge (``GAUGE``, module coadapt_kernels):
+        ``Sigma + lam u u^T`` with ``lam = max(0, sd^2 - 1 / (u^T Sigma^-1 u))``, so that its SD
+        along the gauge given the other five directions is at least ``sd`` (log units). That
+        conditional SD is what a cloud keeps once the first trial has pinned the combinations
+        the command law sees: for the six fits it is 0.20, set mostly by mu's narrow spread
+        (0.16), which pins eta and k_P of a participant off the fits' orbit."""
+        cov = self.covariance()
+        try:
+            precision = GAUGE @ np.linalg.solve(cov, GAUGE)
+        except np.linalg.LinAlgError:
+            raise EstimatorError("the prior must spread in every parameter to be widened along the gauge") from None
+        cov = cov + max(0.0, sd * sd - 1.0 / precision) * np.outer(GAUGE, GAUGE)
+        new_sd = np.sqrt(np.diag(cov))
+        return ParamPrior(self.log_mean, tuple(new_sd), tuple(map(tuple, cov / np.outer(new_sd, new_sd))))
 
     def sample(self, n: int, rng) -> np.ndarray:
         """``n`` draws of the log parameters (n x 6)."""

@@ -67,6 +67,10 @@ from core.random import normal, seed_state
 
 #: The learnable parameters, in the order of ``theta`` (the first six of HMLParams.as_array).
 N_THETA = 6
+#: The gauge's unit direction in the log parameters (eta -> c eta, mu -> mu / c, k_P -> k_P / sqrt c):
+#: log c along (0, 1, -1, -1/2, 0, 0), normalised (:func:`floor_along_gauge`).
+GAUGE = np.zeros(N_THETA)
+GAUGE[ETA], GAUGE[MU], GAUGE[K_P] = 1.0 / 1.5, -1.0 / 1.5, -0.5 / 1.5
 
 
 @njit(cache=True, nogil=True)
@@ -190,8 +194,7 @@ def floor_along_gauge(cov, floor):
     ``cov += (floor^2 - u^T cov u) u u^T`` when ``u^T cov u < floor^2``."""
     if floor <= 0.0:
         return
-    u = np.zeros(N_THETA)
-    u[ETA], u[MU], u[K_P] = 1.0 / 1.5, -1.0 / 1.5, -0.5 / 1.5
+    u = GAUGE
     v = 0.0
     for a in range(N_THETA):
         for b in range(N_THETA):
