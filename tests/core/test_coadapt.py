@@ -362,6 +362,34 @@ def test_population_prior_is_the_spread_of_the_fits():
         ParamPrior.population(fits, shrink=0.0)
 
 
+def test_a_prior_widened_along_the_gauge_spreads_there_given_the_rest_and_nowhere_else():
+    fits = [HMLParams(0.1, 3, 2, 1.3, 0.9, 0.1), HMLParams(0.01, 1, 4, 2, 1.1, 0.5), PARAMS,
+            HMLParams(0.05, 2, 2.5, 1.0, 1.0, 0.3), HMLParams(0.2, 2.5, 3.5, 1.5, 0.8, 0.05),
+            HMLParams(0.02, 1.5, 3, 2.2, 1.2, 0.2), HMLParams(0.08, 4, 2.2, 1.1, 0.95, 0.15)]
+    prior = ParamPrior.population(fits)
+    u = coadapt_kernels.GAUGE
+    q = np.linalg.svd(u[None, :])[2][1:].T  # an orthonormal basis of the five other directions
+
+    def conditional_var(cov):  # Var(u.x | q^T x): the Schur complement
+        return u @ cov @ u - u @ cov @ q @ np.linalg.solve(q.T @ cov @ q, q.T @ cov @ u)
+
+    before = prior.covariance()
+    wide = prior.widened_along_gauge(0.6)
+    after = wide.covariance()
+    assert conditional_var(before) < 0.6 ** 2
+    np.testing.assert_allclose(conditional_var(after), 0.6 ** 2, rtol=1e-9)
+    np.testing.assert_allclose(q.T @ after @ q, q.T @ before @ q, atol=1e-12)  # the rest untouched
+    np.testing.assert_allclose(after @ q, before @ q, atol=1e-12)
+    np.testing.assert_array_equal(wide.log_mean, prior.log_mean)
+    x = wide.sample(200_000, np.random.default_rng(5))  # and its draws have that covariance
+    np.testing.assert_allclose(np.cov(x.T), after, atol=0.02 * np.abs(after).max())
+    # a prior that is already that wide is left as it was
+    np.testing.assert_allclose(wide.widened_along_gauge(0.3).covariance(), after, atol=1e-12)
+    flat = ParamPrior(prior.log_mean, (0.5, 0.5, 0.0, 0.5, 0.5, 0.5))
+    with pytest.raises(EstimatorError, match="spread in every parameter"):
+        flat.widened_along_gauge(0.4)
+
+
 def test_a_prior_correlation_that_is_no_correlation_is_refused():
     m, s = tuple(np.log(PARAMS.as_array()[:6])), (0.5,) * 6
     bad = np.eye(6)
