@@ -16,7 +16,8 @@ share one preset's seeds.
 
     python benchmarks/coadapt_accuracy.py [--presets default,kamboj2024-s01,...] [--seeds 5]
         [--first-seed 1] [--trials 480] [--particles 4000] [--learn gamma,eta,k_P]
-        [--discount 0.9] [--prior-shrink 0.2] [--prior-widen 1] [--prior-gauge-sd 0] [--csv coadapt_accuracy.csv]
+        [--discount 0.9] [--prior-shrink 0.2] [--prior-widen 1] [--prior-gauge-sd 0]
+        [--csv coadapt_accuracy.csv]
     python benchmarks/coadapt_accuracy.py --table a.csv,b.csv
 """
 from __future__ import annotations
@@ -89,6 +90,24 @@ def print_table(rows):
               f"{float(r[0]['gamma_true']):.4f} | {mean('gamma_240'):.4f} | {ok}/{len(r)} | {held}/{len(r)} |")
 
 
+def add_prior_arguments(ap):
+    """The parameter prior's options, shared by the co-adaptation benchmarks (:func:`prior_from`)."""
+    ap.add_argument("--prior-shrink", type=float, default=PRIOR_SHRINK,
+                    help="shrinkage of the parameter prior's correlation towards independence, "
+                    "in (0, 1]; 1: independent log-normals")
+    ap.add_argument("--prior-widen", type=float, default=1.0,
+                    help="the parameter prior's SDs times this (the six fits' spread: 1)")
+    ap.add_argument("--prior-gauge-sd", type=float, default=0.0,
+                    help="raise the prior's SD along the gauge, given the rest, to this (log units; "
+                    "0: as the fits give it, ParamPrior.widened_along_gauge)")
+
+
+def prior_from(args):
+    """The population prior the options of :func:`add_prior_arguments` ask for."""
+    prior = population_prior(POPULATION, shrink=args.prior_shrink, widen=args.prior_widen)
+    return prior.widened_along_gauge(args.prior_gauge_sd) if args.prior_gauge_sd > 0 else prior
+
+
 def session_row(name, seed, n_trials, pooled, prior, settings, co_settings) -> dict:
     """Record one session of preset ``name`` and filter it with both filters; its CSV row,
     printed as well."""
@@ -130,14 +149,7 @@ def main():
     ap.add_argument("--discount", type=float, default=CoadaptSettings().discount)
     ap.add_argument("--spread-floor", type=float, default=CoadaptSettings().spread_floor)
     ap.add_argument("--gauge-floor", type=float, default=CoadaptSettings().gauge_floor)
-    ap.add_argument("--prior-gauge-sd", type=float, default=0.0,
-                    help="raise the prior's SD along the gauge, given the rest, to this (log units; "
-                    "0: as the fits give it, ParamPrior.widened_along_gauge)")
-    ap.add_argument("--prior-widen", type=float, default=1.0,
-                    help="the parameter prior's SDs times this (the six fits' spread: 1)")
-    ap.add_argument("--prior-shrink", type=float, default=PRIOR_SHRINK,
-                    help="shrinkage of the parameter prior's correlation towards independence, "
-                    "in (0, 1]; 1: independent log-normals")
+    add_prior_arguments(ap)
     ap.add_argument("--csv", default="coadapt_accuracy.csv", help="per-session rows (current folder)")
     ap.add_argument("--table", help="only print the table of these CSVs (comma-separated), "
                     "e.g. of two processes that shared the presets")
@@ -151,9 +163,7 @@ def main():
         return
 
     pooled = mean_model(list(POPULATION))
-    prior = population_prior(POPULATION, shrink=args.prior_shrink, widen=args.prior_widen)
-    if args.prior_gauge_sd > 0:
-        prior = prior.widened_along_gauge(args.prior_gauge_sd)
+    prior = prior_from(args)
     settings = FilterSettings(n_particles=args.particles)
     co_settings = CoadaptSettings(learn=tuple(args.learn.split(",")), discount=args.discount,
                                   spread_floor=args.spread_floor, gauge_floor=args.gauge_floor)

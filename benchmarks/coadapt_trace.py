@@ -16,7 +16,8 @@ at the end the run's RMSE and band coverage.
     python benchmarks/coadapt_trace.py [--preset kamboj2024-s01] [--seed 3] [--filter-seed 1]
         [--particles 1000] [--learn gamma,sigma_q] [--others truth|mean] [--centre population|truth]
         [--discount 0.9] [--spread-floor 0.02] [--outlier-dof 4] [--noisy-learning]
-        [--trial-drift 0.003] [--resample-below 0.5] [--prior-widen 1] [--prior-gauge-sd 0] [--quiet]
+        [--trial-drift 0.003] [--resample-below 0.5] [--prior-shrink 0.2] [--prior-widen 1]
+        [--prior-gauge-sd 0] [--quiet]
 """
 from __future__ import annotations
 
@@ -28,10 +29,9 @@ import numpy as np
 from core.filter import FilterSettings
 from core.filter.coadapt import PARAM_NAMES, CoadaptSettings, CoadaptiveFilter
 from sessions.config import POPULATION
-from sessions.estimation import population_prior
 from sessions.resources import load_preset
 
-from coadapt_accuracy import record  # noqa: E402  (benchmarks/ is on sys.path)
+from coadapt_accuracy import add_prior_arguments, prior_from, record  # noqa: E402  (benchmarks/ is on sys.path)
 from filter_accuracy import mean_model, score  # noqa: E402
 
 SHOWN = (0, 1, 2, 5, 10, 20, 40, 80, 160, 240, 320, 400, 479)  #: trials printed (0-based)
@@ -57,18 +57,13 @@ def main():
     ap.add_argument("--trial-drift", type=float, default=FilterSettings().trial_drift)
     ap.add_argument("--resample-below", type=float, default=FilterSettings().resample_below,
                     help="resample when the ESS falls below this fraction of N")
-    ap.add_argument("--prior-gauge-sd", type=float, default=0.0,
-                    help="raise the prior's SD along the gauge, given the rest, to this (log units; "
-                    "0: as the fits give it, ParamPrior.widened_along_gauge)")
-    ap.add_argument("--prior-widen", type=float, default=1.0, help="the prior's SDs times this")
+    add_prior_arguments(ap)
     ap.add_argument("--quiet", action="store_true", help="print only the RMSE and coverage")
     args = ap.parse_args()
 
     true = load_preset(args.preset).params
     pooled = mean_model(list(POPULATION))
-    prior = population_prior(POPULATION, widen=args.prior_widen)
-    if args.prior_gauge_sd > 0:
-        prior = prior.widened_along_gauge(args.prior_gauge_sd)
+    prior = prior_from(args)
     if args.centre == "truth":
         prior = dataclasses.replace(prior, log_mean=tuple(np.log(true.as_array()[:len(PARAM_NAMES)])))
     mapping, trials, truth = record(args.preset, args.seed, args.trials)

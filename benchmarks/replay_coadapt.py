@@ -11,26 +11,26 @@ estimate should follow. Acceptance: the block means of the co-adapted FME estima
 from block to block, and their Spearman correlation with the block means of RE is >= 0.8.
 
     python benchmarks/replay_coadapt.py [--data ../shared/data/kamboj2024_subject01.mat]
-        [--particles 4000] [--sigma-rad 0.01] [--learn gamma,eta,k_P] [--prior-shrink 0.2] [--prior-widen 1] [--prior-gauge-sd 0]
+        [--particles 4000] [--sigma-rad 0.01] [--learn gamma,eta,k_P] [--prior-shrink 0.2] [--prior-widen 1]
+        [--prior-gauge-sd 0]
         [--out replay_coadapt.png]
 """
 from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 
 import numpy as np
 from scipy import stats
 
 from core.filter import FilterSettings, ParticleFilter
-from core.filter.coadapt import PARAM_NAMES, PRIOR_SHRINK, CoadaptSettings, CoadaptiveFilter
+from core.filter.coadapt import PARAM_NAMES, CoadaptSettings, CoadaptiveFilter
 from core.game import reach_error
 from sessions.config import POPULATION
-from sessions.estimation import population_prior
 from sessions.resources import load_preset
 
-from filter_accuracy import mean_model  # noqa: E402  (benchmarks/ is on sys.path)
+from coadapt_accuracy import add_prior_arguments, prior_from  # noqa: E402  (benchmarks/ is on sys.path)
+from filter_accuracy import mean_model  # noqa: E402
 from replay_real_data import ROOT, load  # noqa: E402
 
 
@@ -48,14 +48,7 @@ def main():
     ap.add_argument("--spread-floor", type=float, default=CoadaptSettings().spread_floor)
     ap.add_argument("--gauge-floor", type=float, default=CoadaptSettings().gauge_floor)
     ap.add_argument("--prior", default="preset", help='W_hat(0) prior of both filters: "preset" or "rotation"')
-    ap.add_argument("--prior-gauge-sd", type=float, default=0.0,
-                    help="raise the prior's SD along the gauge, given the rest, to this (log units; "
-                    "0: as the fits give it, ParamPrior.widened_along_gauge)")
-    ap.add_argument("--prior-widen", type=float, default=1.0,
-                    help="the parameter prior's SDs times this (the six fits' spread: 1)")
-    ap.add_argument("--prior-shrink", type=float, default=PRIOR_SHRINK,
-                    help="shrinkage of the parameter prior's correlation towards independence, "
-                    "in (0, 1]; 1: independent log-normals (diagnosis)")
+    add_prior_arguments(ap)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--out", default="replay_coadapt.png", help="figure (default: in the current folder)")
     args = ap.parse_args()
@@ -67,9 +60,7 @@ def main():
     settings = FilterSettings(n_particles=args.particles, sigma_rad=args.sigma_rad, prior=args.prior)
     co_settings = CoadaptSettings(learn=tuple(args.learn.split(",")), discount=args.discount,
                                   spread_floor=args.spread_floor, gauge_floor=args.gauge_floor)
-    prior = population_prior(POPULATION, shrink=args.prior_shrink, widen=args.prior_widen)
-    if args.prior_gauge_sd > 0:
-        prior = prior.widened_along_gauge(args.prior_gauge_sd)
+    prior = prior_from(args)
     filters = {
         "fixed (own fit s01)": ParticleFilter(own.params, own.w_hat0(W), phi, W, C, settings, seed=args.seed),
         "co-adapted (population)": CoadaptiveFilter(pooled.params, own.w_hat0(W), phi, W, C,

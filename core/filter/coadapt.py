@@ -108,7 +108,8 @@ class ParamPrior:
         try:
             precision = GAUGE @ np.linalg.solve(cov, GAUGE)
         except np.linalg.LinAlgError:
-            raise EstimatorError("the prior must spread in every parameter to be widened along the gauge") from None
+            raise EstimatorError("the prior must spread in every parameter to be widened along "
+                                 "the gauge") from None
         cov = cov + max(0.0, sd * sd - 1.0 / precision) * np.outer(GAUGE, GAUGE)
         new_sd = np.sqrt(np.diag(cov))
         return ParamPrior(self.log_mean, tuple(new_sd), tuple(map(tuple, cov / np.outer(new_sd, new_sd))))
@@ -129,10 +130,11 @@ class CoadaptSettings:
     parameter the move scales from (log units, >= 0), so a cloud whose weight fell on one
     particle can spread again; gauge_floor: the same along the gauge of eta, mu and k_P (SD of
     the logs along its unit direction, coadapt_kernels.floor_along_gauge; 0: none); outlier_dof:
-    degrees of freedom nu of the Student-t likelihood (> 0; inf: Gaussian); expected_learning: W_hat learns from the expected d d^T (the particle's
-    noise-free d plus the variance the perceptual noise adds, module coadapt_kernels) instead of
-    from a private noise draw per particle, which the weights would punish as W_hat jitter
-    (False: the fixed filter's noisy learning, for comparison)."""
+    degrees of freedom nu of the Student-t likelihood (> 0; inf: Gaussian); expected_learning:
+    W_hat learns from the expected d d^T (the particle's noise-free d plus the variance the
+    perceptual noise adds, module coadapt_kernels) instead of from a private noise draw per
+    particle, which the weights would punish as W_hat jitter (False: the fixed filter's noisy
+    learning, for comparison)."""
 
     learn: tuple = LEARNED
     discount: float = 0.9
