@@ -15,7 +15,7 @@ at the end the run's RMSE and band coverage.
 
     python benchmarks/coadapt_trace.py [--preset kamboj2024-s01] [--seed 3] [--filter-seed 1]
         [--particles 1000] [--learn gamma,sigma_q] [--others truth|mean] [--centre population|truth]
-        [--discount 0.9] [--spread-floor 0.02] [--outlier-dof 4] [--noisy-learning]
+        [--discount 0.9] [--spread-floor 0.02] [--outlier-prob 0.01] [--outlier-rad 1] [--noisy-learning]
         [--trial-drift 0.003] [--resample-below 0.5] [--prior-shrink 0.2] [--prior-widen 1]
         [--prior-gauge-sd 0] [--quiet]
 """
@@ -52,7 +52,8 @@ def main():
     ap.add_argument("--discount", type=float, default=CoadaptSettings().discount)
     ap.add_argument("--spread-floor", type=float, default=CoadaptSettings().spread_floor)
     ap.add_argument("--gauge-floor", type=float, default=CoadaptSettings().gauge_floor)
-    ap.add_argument("--outlier-dof", type=float, default=CoadaptSettings().outlier_dof)
+    ap.add_argument("--outlier-prob", type=float, default=CoadaptSettings().outlier_prob)
+    ap.add_argument("--outlier-rad", type=float, default=CoadaptSettings().outlier_rad)
     ap.add_argument("--noisy-learning", action="store_true", help="expected_learning = False")
     ap.add_argument("--trial-drift", type=float, default=FilterSettings().trial_drift)
     ap.add_argument("--resample-below", type=float, default=FilterSettings().resample_below,
@@ -73,7 +74,7 @@ def main():
                                         resample_below=args.resample_below),
                          CoadaptSettings(learn=tuple(args.learn.split(",")), discount=args.discount,
                                          spread_floor=args.spread_floor, gauge_floor=args.gauge_floor,
-                                         outlier_dof=args.outlier_dof,
+                                         outlier_prob=args.outlier_prob, outlier_rad=args.outlier_rad,
                                          expected_learning=not args.noisy_learning),
                          seed=args.filter_seed)
     print("true     " + " ".join(f"{n} {v:.3g}" for n, v in zip(PARAM_NAMES, true.as_array())))

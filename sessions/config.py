@@ -54,7 +54,8 @@ BOUNDS = {
     "estimator.coadapt_discount": (float, 1.0 / 3.0, 1.0, True),
     "estimator.coadapt_spread_floor": (float, 0.0, 1.0, False),
     "estimator.coadapt_gauge_floor": (float, 0.0, 1.0, False),
-    "estimator.outlier_dof": (float, 0.0, 1e6, True),
+    "estimator.outlier_prob": (float, 0.0, 0.5, False),
+    "estimator.outlier_rad": (float, 0.0, 10.0, True),
 }
 
 
@@ -103,7 +104,7 @@ POPULATION = tuple(f"kamboj2024-s0{i}" for i in range(1, 7))
 #: ``[estimator]`` keys of the co-adaptation (``coadapt = true``) -> CoadaptSettings field.
 COADAPT_FIELDS = {"coadapt_params": "learn", "coadapt_discount": "discount",
                   "coadapt_spread_floor": "spread_floor", "coadapt_gauge_floor": "gauge_floor",
-                  "outlier_dof": "outlier_dof"}
+                  "outlier_prob": "outlier_prob", "outlier_rad": "outlier_rad"}
 
 
 def _estimator_schema() -> tuple[dict, dict]:
@@ -222,11 +223,37 @@ class SessionConfig:
         return tomli_w.dumps(self.data)
 
 
-def resolve(overrides: dict | None = None, source: str = "config") -> SessionConfig:
-    """Defaults overlaid with ``overrides`` (nested or dotted keys), then validated."""
+#: Keys that no longer exist -> what replaced them. A configuration file naming one is an error
+#: that says so; a session file's stored configuration (``stored=True``, resume) drops them.
+RETIRED = {"estimator.outlier_dof": "replaced on 2026-12-24 by estimator.outlier_prob and "
+                                    "estimator.outlier_rad (the likelihood is now a Gaussian with an "
+                                    "outlier component, docs/estimation.md)"}
+
+
+def _without_retired(overrides: dict, source: str, stored: bool) -> dict:
+    """``overrides`` without the :data:`RETIRED` keys (dotted, or in their table), which are
+    an error unless ``stored``."""
+    out = dict(overrides)
+    for key, why in RETIRED.items():
+        table, _, leaf = key.rpartition(".")
+        nested = out.get(table)
+        if key not in out and not (isinstance(nested, dict) and leaf in nested):
+            continue
+        if not stored:
+            raise SettingError(f"{source}: '{key}' was {why}; remove it", key)
+        out.pop(key, None)
+        if isinstance(nested, dict):
+            out[table] = {k: v for k, v in nested.items() if k != leaf}
+    return out
+
+
+def resolve(overrides: dict | None = None, source: str = "config", stored: bool = False) -> SessionConfig:
+    """Defaults overlaid with ``overrides`` (nested or dotted keys), then validated.
+    ``stored``: the overrides are a session file's resolved configuration, whose
+    :data:`RETIRED` keys are dropped instead of refused."""
     data = _read_defaults()
     tables = open_tables()
-    for key, value in flatten(overrides or {}, tables=tables):
+    for key, value in flatten(_without_retired(overrides or {}, source, stored), tables=tables):
         if key not in SCHEMA and not any(key.startswith(t + ".") or key == t for t in tables):
             raise SettingError(f"{source}: unknown key '{key}' (known: {', '.join(SCHEMA)})", key)
         _set(data, key, copy.deepcopy(value))

@@ -23,7 +23,8 @@ Keys of ``[estimator]`` (defaults in resources/default_config.toml; docs/estimat
 | coadapt_discount | Liu-West discount delta of the parameter move |
 | coadapt_spread_floor | smallest SD of a learned log parameter the move scales from |
 | coadapt_gauge_floor | smallest SD of the move along the gauge of eta, mu and k_P |
-| outlier_dof | degrees of freedom of the Student-t likelihood (robust to glove spikes) |
+| outlier_prob | probability of the likelihood's outlier component (robust to glove spikes; 0: Gaussian) |
+| outlier_rad | SD of the outlier component's extra noise per joint, rad |
 """
 from __future__ import annotations
 

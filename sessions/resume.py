@@ -47,7 +47,7 @@ def config_of(session: SessionData | str | Path):
     """The resolved configuration a session file was recorded with (its config_toml)."""
     d = session if isinstance(session, SessionData) else read_session(session)
     try:
-        return resolve(tomllib.loads(str(d.attrs["config_toml"])), source=f"{d.path} config_toml")
+        return resolve(tomllib.loads(str(d.attrs["config_toml"])), source=f"{d.path} config_toml", stored=True)
     except (KeyError, tomllib.TOMLDecodeError) as exc:
         raise SessionFileError(f"{d.path} has no readable config_toml attribute ({exc}); "
                                "it cannot be resumed") from None

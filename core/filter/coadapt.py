@@ -129,8 +129,9 @@ class CoadaptSettings:
     a = (3 delta - 1) / (2 delta) (1: no move); spread_floor: smallest SD of a learned log
     parameter the move scales from (log units, >= 0), so a cloud whose weight fell on one
     particle can spread again; gauge_floor: the same along the gauge of eta, mu and k_P (SD of
-    the logs along its unit direction, coadapt_kernels.floor_along_gauge; 0: none); outlier_dof:
-    degrees of freedom nu of the Student-t likelihood (> 0; inf: Gaussian); expected_learning:
+    the logs along its unit direction, coadapt_kernels.floor_along_gauge; 0: none); outlier_prob:
+    the likelihood's outlier probability eps in [0, 0.5] (0: Gaussian); outlier_rad: SD of the
+    outlier component's extra noise per joint (rad, > 0), coadapt_kernels; expected_learning:
     W_hat learns from the expected d d^T (the particle's noise-free d plus the variance the
     perceptual noise adds, module coadapt_kernels) instead of from a private noise draw per
     particle, which the weights would punish as W_hat jitter (False: the fixed filter's noisy
@@ -140,7 +141,8 @@ class CoadaptSettings:
     discount: float = 0.9
     spread_floor: float = 0.02
     gauge_floor: float = 0.0
-    outlier_dof: float = 4.0
+    outlier_prob: float = 0.01
+    outlier_rad: float = 1.0
     expected_learning: bool = True
 
     def __post_init__(self):
@@ -154,8 +156,10 @@ class CoadaptSettings:
             raise EstimatorError(f"spread_floor must be a finite number >= 0, got {self.spread_floor!r}")
         if not (np.isfinite(self.gauge_floor) and self.gauge_floor >= 0):
             raise EstimatorError(f"gauge_floor must be a finite number >= 0, got {self.gauge_floor!r}")
-        if not (self.outlier_dof > 0):  # also NaN
-            raise EstimatorError(f"outlier_dof must be a number > 0 (or inf), got {self.outlier_dof!r}")
+        if not (0.0 <= self.outlier_prob <= 0.5):  # also NaN
+            raise EstimatorError(f"outlier_prob must be a number in [0, 0.5], got {self.outlier_prob!r}")
+        if not (np.isfinite(self.outlier_rad) and self.outlier_rad > 0):
+            raise EstimatorError(f"outlier_rad must be a finite number > 0 (rad), got {self.outlier_rad!r}")
 
     @property
     def gauge_spread(self) -> float:
@@ -176,7 +180,8 @@ class CoadaptSettings:
 class CoadaptEstimate(FilterEstimate):
     """A :class:`FilterEstimate` with the parameter posterior: params_mean (6, weighted mean of
     each parameter, PARAM_NAMES order and units), params_lo / params_hi (its 5 % and 95 %
-    weighted quantiles); outliers: samples of the trial the t likelihood treated as outliers."""
+    weighted quantiles); outliers: samples of the trial the likelihood took for outliers (weighted outlier
+    probability above 1/2)."""
 
     params_mean: np.ndarray = None
     params_lo: np.ndarray = None
@@ -223,7 +228,7 @@ class CoadaptiveFilter(ParticleFilter):
             logw = self._logw.copy()
         st, co = self.settings, self.coadapt
         n_res, n_rec, n_miss, min_ess, n_out = coadapt_trial(
-            self._p, self.W, self.D, st.sigma_rad, float(co.outlier_dof), z_obs, x, steps,
+            self._p, self.W, self.D, st.sigma_rad, float(co.outlier_prob), float(co.outlier_rad), z_obs, x, steps,
             np.asarray(target, dtype=float), w_hat, theta, logw, np.uint64(trial_seed(self.seed, trial)),
             st.trial_drift, st.resample_below * st.n_particles, st.roughening, st.roughening_floor,
             co.shrink, co.floors(), co.gauge_spread, st.reseed_std, self.w_hat0.reshape(8),

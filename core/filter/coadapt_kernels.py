@@ -15,12 +15,17 @@ differences:
   when eta has no spread), so that the diagonal approximation of the covariance (the
   cross-synergy coupling left out) does not make the weights prefer one W_hat over another
   for its predicted variance;
-- the observation is heavy-tailed: the innovation ``r = z_obs - z[i]`` is weighted by a
-  multivariate Student-t density with ``nu`` degrees of freedom and the particle's predictive
-  covariance ``S`` as scale (:func:`student_t_logpdf`), and the Kalman update inflates the glove
-  noise by ``(nu + r^T S^-1 r) / (nu + 4)`` (the weight of t-distributed noise in its
-  scale-mixture form, Roth, Ozkan & Gustafsson 2013), so a glove spike neither collapses the
-  cloud nor drags its means. ``nu = inf`` is the Gaussian likelihood of the fixed filter.
+- the observation is heavy-tailed: a mixture of the Gaussian predictive density and an outlier
+  component, ``(1 - eps) N(r; 0, S) + eps N(r; 0, S + sigma_out^2 D)`` for the innovation
+  ``r = z_obs - z[i]`` with the particle's predictive covariance ``S``
+  (:func:`outlier_mixture_logpdf`), and the Kalman update is the moment-matched mixture of the
+  two components' updates (:func:`mixture_kalman`), weighted by the probability ``rho`` that
+  the sample is an inlier. A glove spike falls to the outlier component: a bounded penalty shared
+  by all particles, and almost no pull on their means. On clean samples ``rho`` is nearly 1 and
+  the likelihood is the model's own Gaussian, so it does not bias the noise parameters (a
+  Student-t likelihood, used before 2026-12-24, did: its scale fitted to Gaussian data is
+  0.88 of theirs at 4 degrees of freedom, and sigma_u came out 5 to 7 % off with a band that
+  excluded the truth). ``eps = 0`` is the Gaussian likelihood of the fixed filter.
 
 Two changes keep the cloud from learning the wrong parameters for reasons that are not the
 participant's:
@@ -74,14 +79,41 @@ GAUGE[ETA], GAUGE[MU], GAUGE[K_P] = 1.0 / 1.5, -1.0 / 1.5, -0.5 / 1.5
 
 
 @njit(cache=True, nogil=True)
-def student_t_logpdf(r2, logdet, nu, dim):
-    """Log density of a ``dim``-variate Student-t with ``nu`` degrees of freedom at a point whose
-    squared Mahalanobis distance from the centre is ``r2``, for a scale matrix with log
-    determinant ``logdet``. ``nu = inf`` gives the Gaussian density."""
-    if not np.isfinite(nu):
-        return -0.5 * (dim * math.log(2.0 * math.pi) + logdet + r2)
-    return (math.lgamma(0.5 * (nu + dim)) - math.lgamma(0.5 * nu) - 0.5 * dim * math.log(nu * math.pi)
-            - 0.5 * logdet - 0.5 * (nu + dim) * math.log1p(r2 / nu))
+def outlier_mixture_logpdf(r2, logdet, r2_out, logdet_out, log_keep, log_eps):
+    """Log density of the 4-variate mixture ``(1 - eps) N(r; 0, S) + eps N(r; 0, O)`` and the
+    inlier probability ``rho``: ``r2``, ``logdet`` are ``r^T S^-1 r`` and ``log det S``, ``r2_out``,
+    ``logdet_out`` the same for the outlier covariance ``O``; ``log_keep = log(1 - eps)``,
+    ``log_eps = log eps`` (-inf: no outlier component, the Gaussian density and rho = 1)."""
+    log_2pi_4 = 4.0 * math.log(2.0 * math.pi)  # the 4-variate normalisation
+    inlier = log_keep - 0.5 * (log_2pi_4 + logdet + r2)
+    if log_eps == -np.inf:
+        return inlier, 1.0
+    outlier = log_eps - 0.5 * (log_2pi_4 + logdet_out + r2_out)
+    top = max(inlier, outlier)
+    total = top + math.log(math.exp(inlier - top) + math.exp(outlier - top))
+    return total, math.exp(inlier - total)
+
+
+@njit(cache=True, nogil=True)
+def mixture_kalman(r, rho, pzz, pzs, pss, var_in, var_out):
+    """One synergy's Kalman update of ``(z, s)`` (covariance ``[[pzz, pzs], [pzs, pss]]``,
+    observation ``z + noise``, innovation ``r``) under the two-component observation noise:
+    the inlier update with noise variance ``var_in`` and the outlier one with ``var_out``, mixed
+    with weights ``rho`` and ``1 - rho`` and moment-matched (the mixture's mean and covariance,
+    including the spread of the two means). Returns ``(dz, ds, pzz, pzs, pss)``: the change of
+    the means and the new covariance. ``rho = 1`` is the plain Kalman update."""
+    s_in = pzz + var_in
+    gz, gs = pzz / s_in, pzs / s_in
+    s_out = pzz + var_out
+    hz, hs = pzz / s_out, pzs / s_out
+    dz = rho * gz * r + (1.0 - rho) * hz * r
+    ds = rho * gs * r + (1.0 - rho) * hs * r
+    c = rho * (1.0 - rho)
+    mz, ms = (gz - hz) * r, (gs - hs) * r
+    n_zz = rho * (1.0 - gz) * pzz + (1.0 - rho) * (1.0 - hz) * pzz + c * mz * mz
+    n_zs = rho * (1.0 - gz) * pzs + (1.0 - rho) * (1.0 - hz) * pzs + c * mz * ms
+    n_ss = rho * (pss - gs * pzs) + (1.0 - rho) * (pss - hs * pzs) + c * ms * ms
+    return dz, ds, n_zz, n_zs, n_ss
 
 
 @njit(cache=True, nogil=True)
@@ -248,7 +280,8 @@ def _resample(st, logw, weights, idx, work, state, rough_h, rough_floor, shrink,
 
 
 @njit(cache=True, nogil=True)
-def coadapt_trial(fixed, W, D, sigma_rad, nu, z_obs, x_obs, steps, target, w_hat, theta, logw,
+def coadapt_trial(fixed, W, D, sigma_rad, outlier_prob, outlier_rad, z_obs, x_obs, steps, target, w_hat,
+                  theta, logw,
                   seed, trial_drift, resample_below, rough_h, rough_floor, shrink, theta_floor,
                   gauge_floor, reseed_std, fallback_mean, expected):
     """Run the co-adapted filter over one trial's samples, in place on ``w_hat`` (N x 2 x 4),
@@ -258,8 +291,9 @@ def coadapt_trial(fixed, W, D, sigma_rad, nu, z_obs, x_obs, steps, target, w_hat
     ``P_zz = sigma_rad^2 D_j``, ``P_zs = P_ss = 0``, and every W_hat entry takes a random step
     ``N(0, trial_drift^2)``. Sample k: ``steps[k]`` Euler-Maruyama steps of
     :func:`core.model.synergy_step` with each particle's own parameters (command law seeing the
-    cursor ``x_obs[k - 1]``); then the heavy-tailed observation weighting and the inflated
-    Kalman update (module docstring). A non-finite observation is skipped (missing). When no
+    cursor ``x_obs[k - 1]``); then the observation weighting by the outlier mixture (outlier
+    probability ``outlier_prob``, outlier SD ``outlier_rad`` per joint) and the mixed Kalman
+    update (module docstring). A non-finite observation is skipped (missing). When no
     weight stays finite the cloud's W_hat is re-seeded ``N(mean, reseed_std^2)`` around the last
     estimate (``fallback_mean`` if that is not finite), its z at the observation, s = d = 0; the
     parameters are kept. ESS below ``resample_below`` (a count): systematic resampling, W_hat
@@ -271,15 +305,19 @@ def coadapt_trial(fixed, W, D, sigma_rad, nu, z_obs, x_obs, steps, target, w_hat
     docstring); False gives the fixed filter's noisy learning.
 
     Returns ``(n_resampled, n_recovered, n_missing, min_ess, n_outliers)``; an outlier is an
-    observation whose inflation factor, weighted over the cloud, exceeds 10.
+    observation whose outlier probability ``1 - rho``, weighted over the cloud, exceeds 1/2.
     """
     n = w_hat.shape[0]
     T = z_obs.shape[0]
     dt = fixed[DT]
     sq_d = np.sqrt(D)
     var_obs = np.empty(4)
+    var_out = np.empty(4)
     for j in range(4):
         var_obs[j] = sigma_rad * sigma_rad * D[j]
+        var_out[j] = var_obs[j] + outlier_rad * outlier_rad * D[j]
+    log_keep = math.log1p(-outlier_prob)
+    log_eps = math.log(outlier_prob) if outlier_prob > 0.0 else -np.inf
     pe = np.empty((n, 8))
     natural_params(theta, fixed, pe)
     s = np.zeros((n, 4))
@@ -296,7 +334,7 @@ def coadapt_trial(fixed, W, D, sigma_rad, nu, z_obs, x_obs, steps, target, w_hat
     weights = np.empty(n)
     idx = np.empty(n, dtype=np.int64)
     ll = np.empty(n)
-    lam = np.empty(n)
+    rho = np.empty(n)
     mean8 = np.empty(8)
     std8 = np.empty(8)
     x_tmp = np.empty(2)
@@ -383,16 +421,21 @@ def coadapt_trial(fixed, W, D, sigma_rad, nu, z_obs, x_obs, steps, target, w_hat
         for i in range(n):
             r2 = 0.0
             logdet = 0.0
+            r2_out = 0.0
+            logdet_out = 0.0
             for j in range(4):
                 sj = pzz[i, j] + var_obs[j]
+                oj = pzz[i, j] + var_out[j]
                 r = y[j] - z[i, j]
                 r2 += r * r / sj
                 logdet += math.log(sj)
-            v = logw[i] + student_t_logpdf(r2, logdet, nu, 4)
+                r2_out += r * r / oj
+                logdet_out += math.log(oj)
+            lp, rho[i] = outlier_mixture_logpdf(r2, logdet, r2_out, logdet_out, log_keep, log_eps)
+            v = logw[i] + lp
             if not (v == v):  # a particle that overflowed: weight 0 (NaN would spoil the ESS)
                 v = -np.inf
             ll[i] = v
-            lam[i] = (nu + r2) / (nu + 4.0) if np.isfinite(nu) else 1.0
             if v > best:
                 best = v
         if not np.isfinite(best):
@@ -413,25 +456,19 @@ def coadapt_trial(fixed, W, D, sigma_rad, nu, z_obs, x_obs, steps, target, w_hat
                     pss[i, j] = 0.0
                 logw[i] = 0.0
             continue
-        lam_mean = 0.0
+        out_mean = 0.0
         wsum = 0.0
         for i in range(n):
             logw[i] = ll[i] - best
             wi = math.exp(logw[i])
             wsum += wi
-            lam_mean += wi * lam[i]
+            out_mean += wi * (1.0 - rho[i])
             for j in range(4):
-                sj = pzz[i, j] + lam[i] * var_obs[j]
-                r = y[j] - z[i, j]
-                gz = pzz[i, j] / sj
-                gs = pzs[i, j] / sj
-                z[i, j] += gz * r
-                s[i, j] += gs * r
-                n_ss = pss[i, j] - gs * pzs[i, j]
-                pzs[i, j] = (1.0 - gz) * pzs[i, j]
-                pzz[i, j] = (1.0 - gz) * pzz[i, j]
-                pss[i, j] = n_ss
-        if lam_mean / wsum > 10.0:
+                dz, ds, pzz[i, j], pzs[i, j], pss[i, j] = mixture_kalman(
+                    y[j] - z[i, j], rho[i], pzz[i, j], pzs[i, j], pss[i, j], var_obs[j], var_out[j])
+                z[i, j] += dz
+                s[i, j] += ds
+        if out_mean > 0.5 * wsum:
             n_out += 1
         e = ess_of(logw)
         if e < min_ess:

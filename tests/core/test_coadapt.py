@@ -1,4 +1,4 @@
-"""The co-adapted particle filter: its heavy-tailed likelihood, the Liu-West move, learning a
+"""The co-adapted particle filter: its likelihood with an outlier component, the Liu-West move, learning a
 participant who is not the filter's model, spikes and dropouts, repeatability and checkpoints
 (numbers checked against independent computations: scipy, numpy)."""
 from __future__ import annotations
@@ -13,8 +13,8 @@ from core.errors import EstimatorError
 from core.filter import FilterSettings, ParticleFilter
 from core.filter.coadapt import PARAM_NAMES, CoadaptSettings, CoadaptiveFilter, ParamPrior
 from core.filter import coadapt_kernels
-from core.filter.coadapt_kernels import (cholesky_psd, floor_along_gauge, liu_west_move, natural_params,
-                                          student_t_logpdf, weighted_theta_stats)
+from core.filter.coadapt_kernels import (cholesky_psd, floor_along_gauge, liu_west_move, mixture_kalman,
+                                          natural_params, outlier_mixture_logpdf, weighted_theta_stats)
 from core.filter.kernels import systematic_indices
 from core.model import HMLParams, synergy_step
 from core.random import seed_state
@@ -25,21 +25,44 @@ WRONG = HMLParams(0.05, 2.0, 3.3, 2.0, 1.0, 0.3)
 PRIOR = ParamPrior(tuple(np.log(WRONG.as_array()[:6])), (1.5, 0.5, 0.3, 0.5, 0.3, 1.0))
 
 
-@pytest.mark.parametrize("nu", [1.0, 4.0, 30.0])
-def test_student_t_density_equals_scipys(nu):
+@pytest.mark.parametrize("eps", [0.0, 0.01, 0.3])
+def test_outlier_mixture_density_and_inlier_probability_equal_scipys(eps):
     rng = np.random.default_rng(1)
-    scale = np.diag([0.3, 1.2, 2.0, 0.05])  # the kernel's predictive covariance is diagonal
+    cov = np.diag([0.3, 1.2, 2.0, 0.05])  # the kernel's predictive covariance is diagonal
+    wide = cov + np.diag([4.0, 9.0, 1.0, 2.0])
     for r in rng.standard_normal((5, 4)) * 2:
-        r2 = float(r @ np.linalg.solve(scale, r))
-        logdet = float(np.log(np.linalg.det(scale)))
-        want = stats.multivariate_t(loc=np.zeros(4), shape=scale, df=nu).logpdf(r)
-        assert student_t_logpdf(r2, logdet, nu, 4) == pytest.approx(want, rel=1e-10, abs=1e-10)
-    # one dimension: the plain t with scale sqrt(s)
-    assert student_t_logpdf(2.5 ** 2 / 0.7, np.log(0.7), nu, 1) == pytest.approx(
-        stats.t(df=nu, scale=np.sqrt(0.7)).logpdf(2.5), rel=1e-10)
-    # nu = inf is the Gaussian
-    assert student_t_logpdf(1.7, np.log(0.7), np.inf, 1) == pytest.approx(
-        stats.norm(scale=np.sqrt(0.7)).logpdf(np.sqrt(1.7 * 0.7)), rel=1e-12)
+        inlier = np.log1p(-eps) + stats.multivariate_normal(np.zeros(4), cov).logpdf(r)
+        outlier = np.log(eps) + stats.multivariate_normal(np.zeros(4), wide).logpdf(r) if eps else -np.inf
+        want = np.logaddexp(inlier, outlier)
+        got, rho = outlier_mixture_logpdf(float(r @ np.linalg.solve(cov, r)), float(np.log(np.linalg.det(cov))),
+                                          float(r @ np.linalg.solve(wide, r)), float(np.log(np.linalg.det(wide))),
+                                          np.log1p(-eps), np.log(eps) if eps else -np.inf)
+        assert got == pytest.approx(want, rel=1e-10, abs=1e-10)
+        assert rho == pytest.approx(np.exp(inlier - want), rel=1e-10, abs=1e-12)
+    if eps == 0.0:
+        assert rho == 1.0  # no outlier component: the Gaussian likelihood
+
+
+def test_mixture_kalman_is_the_moment_matched_mixture_of_the_two_updates():
+    """Against a plain NumPy Kalman update of the 2-state (z, s) with H = [1, 0] for each noise
+    variance, mixed by rho: the mixture's mean and covariance E[x x^T] - m m^T."""
+    P = np.array([[0.4, 0.15], [0.15, 0.9]])
+    r, var_in, var_out = 0.8, 0.05, 3.0
+    H = np.array([[1.0, 0.0]])
+    def kalman(var):
+        K = P @ H.T / (H @ P @ H.T + var)
+        return (K * r).ravel(), (np.eye(2) - K @ H) @ P
+    (m_in, P_in), (m_out, P_out) = kalman(var_in), kalman(var_out)
+    for rho in (1.0, 0.7, 0.2, 0.0):
+        m = rho * m_in + (1 - rho) * m_out
+        second = rho * (P_in + np.outer(m_in, m_in)) + (1 - rho) * (P_out + np.outer(m_out, m_out))
+        want = second - np.outer(m, m)
+        dz, ds, pzz, pzs, pss = mixture_kalman(r, rho, P[0, 0], P[0, 1], P[1, 1], var_in, var_out)
+        np.testing.assert_allclose([dz, ds], m, rtol=1e-12)
+        np.testing.assert_allclose([[pzz, pzs], [pzs, pss]], want, rtol=1e-12, atol=1e-15)
+    # rho = 1 is exactly the Gaussian update (the fixed filter's arithmetic)
+    dz, _, pzz, _, _ = mixture_kalman(r, 1.0, P[0, 0], P[0, 1], P[1, 1], var_in, var_out)
+    assert dz == P[0, 0] / (P[0, 0] + var_in) * r and pzz == (1 - P[0, 0] / (P[0, 0] + var_in)) * P[0, 0]
 
 
 def test_cholesky_psd_factors_definite_and_singular_covariances():
@@ -190,14 +213,14 @@ def run(session, cls="coadapt", n=300, seed=5, trials=None, data=None, coadapt=C
 
 
 def test_without_spread_and_with_a_gaussian_likelihood_it_is_the_fixed_filter(session):
-    """A prior without spread at the model's parameters, no move floor and nu = inf: the
+    """A prior without spread at the model's parameters, no move floor and no outlier component: the
     co-adapted kernel's per-particle covariances are all equal, and it computes what the
     fixed filter's kernel computes (its extra draws come after the fixed filter's at each
     sample, whose generator is seeded afresh)."""
     phi, W, C, data, _ = session
     own = ParamPrior(tuple(np.log(PARAMS.as_array()[:6])), (0.0,) * 6)
     co = CoadaptiveFilter(PARAMS, W_HAT0, phi, W, C, own, FilterSettings(n_particles=200),
-                          CoadaptSettings(spread_floor=0.0, outlier_dof=np.inf, expected_learning=False),
+                          CoadaptSettings(spread_floor=0.0, outlier_prob=0.0, expected_learning=False),
                           seed=3)
     fixed = ParticleFilter(PARAMS, W_HAT0, phi, W, C, FilterSettings(n_particles=200), seed=3)
     resampled = 0
@@ -245,7 +268,7 @@ def test_coadaptation_tracks_a_participant_the_fixed_filter_gets_wrong(session):
 
 def test_spikes_and_dropouts_do_not_collapse_the_cloud(session):
     """Glove spikes (0.5 rad on every joint for one sample) and dropouts (NaN) in a few trials:
-    the Student-t filter's estimate stays near the clean run's; the Gaussian one's does not."""
+    the filter with an outlier component stays near the clean run's estimate; the Gaussian one does not."""
     phi, W, C, clean, truth = session
     rng = np.random.default_rng(4)
     dirty = []
@@ -259,7 +282,7 @@ def test_spikes_and_dropouts_do_not_collapse_the_cloud(session):
     err_robust, err_gauss, apart = [], [], []
     # the likelihood is under test, not what is learned: gamma alone, so that the first trials'
     # estimates do not move with the other parameters' learning
-    t, gaussian = CoadaptSettings(learn=("gamma",)), CoadaptSettings(learn=("gamma",), outlier_dof=np.inf)
+    t, gaussian = CoadaptSettings(learn=("gamma",)), CoadaptSettings(learn=("gamma",), outlier_prob=0.0)
     for seed in range(1, 6):  # one run's error is a random number: the median of five is judged
         _, ref = run(session, trials=20, seed=seed, coadapt=t)
         _, robust = run(session, trials=20, data=dirty, seed=seed, coadapt=t)
@@ -274,6 +297,23 @@ def test_spikes_and_dropouts_do_not_collapse_the_cloud(session):
     err_robust, err_gauss = np.median(err_robust), np.median(err_gauss)
     assert err_robust < 0.08, err_robust  # 0.03 to 0.09 over 20 seeds, median 0.06
     assert err_gauss > 1.5 * err_robust, (err_gauss, err_robust)
+
+
+def test_on_clean_samples_the_likelihood_does_not_bias_the_command_noise(session):
+    """sigma_u, learned alone from a prior centred on the truth (the others at the truth), is
+    the parameter the samples fix most sharply. With the outlier mixture its posterior mean
+    after 20 clean trials is within 2 % of the truth and its 90 % band holds it, for each of
+    three seeds. (The Student-t likelihood with 4 degrees of freedom used before put it 5 to 7 %
+    off, outside its band: benchmarks/coadapt_trace.py --learn sigma_u, docs/estimation.md.)"""
+    phi, W, C, data, _ = session
+    s_u = PARAM_NAMES.index("sigma_u")
+    centred = ParamPrior(tuple(np.log(PARAMS.as_array()[:6])), (0.0, 0.0, 0.0, 0.0, 0.3, 0.0))
+    for seed in (1, 2, 3):
+        f = CoadaptiveFilter(PARAMS, W_HAT0, phi, W, C, centred, FilterSettings(n_particles=1000),
+                             CoadaptSettings(learn=("sigma_u",)), seed=seed)
+        est = [f.update(k, *data[k]) for k in range(20)][-1]
+        assert abs(est.params_mean[s_u] / PARAMS.sigma_u - 1) < 0.02, (seed, est.params_mean[s_u])
+        assert est.params_lo[s_u] <= PARAMS.sigma_u <= est.params_hi[s_u], (seed, est.params_lo, est.params_hi)
 
 
 def test_repeats_for_a_seed_and_a_checkpoint_continues_exactly(session):
@@ -331,8 +371,10 @@ def test_parameters_not_learned_stay_at_the_models_values_and_bad_settings_raise
         CoadaptSettings(learn=("gamma", "alpha"))
     with pytest.raises(EstimatorError, match="discount"):
         CoadaptSettings(discount=0.2)
-    with pytest.raises(EstimatorError, match="outlier_dof"):
-        CoadaptSettings(outlier_dof=0.0)
+    with pytest.raises(EstimatorError, match="outlier_prob"):
+        CoadaptSettings(outlier_prob=0.7)
+    with pytest.raises(EstimatorError, match="outlier_rad"):
+        CoadaptSettings(outlier_rad=0.0)
     f, _ = run(session, "fixed", trials=1)
     co, _ = run(session, trials=1)
     with pytest.raises(EstimatorError, match="coadapt = false"):

@@ -11,7 +11,7 @@ from core.filter.coadapt import PARAM_NAMES, CoadaptiveFilter, ParamPrior
 from core.filter import FilterSettings
 from sessions.config import resolve
 from sessions.config import POPULATION
-from sessions.events import EstimateReady
+from sessions.events import TrialFinished
 from sessions.estimation import make_estimator
 from sessions.resources import load_preset
 from sessions.resume import resume_session
@@ -30,10 +30,11 @@ def config(**extra):
 def test_coadapt_is_off_by_default_and_reads_its_keys():
     assert make_estimator(resolve({})).coadapt is None
     est = make_estimator(config(**{"estimator.coadapt_params": ["gamma", "k_P"],
-                                   "estimator.coadapt_discount": 0.9, "estimator.outlier_dof": 7.0,
+                                   "estimator.coadapt_discount": 0.9, "estimator.outlier_prob": 0.05,
+                                   "estimator.outlier_rad": 0.7,
                                    "estimator.coadapt_gauge_floor": 0.3}))
     assert est.coadapt.learn == ("gamma", "k_P") and est.coadapt.discount == 0.9
-    assert est.coadapt.outlier_dof == 7.0 and est.coadapt.gauge_floor == 0.3
+    assert est.coadapt.outlier_prob == 0.05 and est.coadapt.outlier_rad == 0.7 and est.coadapt.gauge_floor == 0.3
     # the prior is the spread of the six published fits, computed here independently
     logs = np.log([load_preset(n).params.as_array()[:6] for n in POPULATION])
     np.testing.assert_allclose(est.prior.log_mean, logs.mean(axis=0))
@@ -51,7 +52,8 @@ def test_coadapt_is_off_by_default_and_reads_its_keys():
     ("estimator.coadapt_spread_floor", -1.0),
     ("estimator.coadapt_gauge_floor", -0.1),
     ("estimator.coadapt_gauge_floor", 2.0),
-    ("estimator.outlier_dof", 0.0),
+    ("estimator.outlier_prob", 0.6),
+    ("estimator.outlier_rad", 0.0),
     ("estimator.coadapt_population", ["kamboj2024-s01"]),
     ("estimator.coadapt_population", ["kamboj2024-s01", "nobody"]),
 ])
@@ -109,7 +111,7 @@ def test_an_interrupted_coadapted_session_resumes_with_its_parameter_cloud(tmp_p
     cfg = config(**{"session.seed": 8, "protocol.trials_per_block": 12})
     old = tmp_path / "old.h5"
     session = build_simulated(cfg, old, estimator=make_estimator(cfg),
-                              subscribers=((EstimateReady, lambda e: e.trial == 2 and session.runner.abort()),))
+                              subscribers=((TrialFinished, lambda e: e.summary.index == 2 and session.runner.abort()),))
     assert session.runner.run() == "aborted"
     before = read_session(old)
     done = int(before.fixed["estimator/trials_done"])
@@ -133,11 +135,32 @@ def test_an_interrupted_coadapted_session_resumes_with_its_parameter_cloud(tmp_p
                                   before.tables["estimates"]["params_mean"][:done])
 
 
+def test_the_retired_student_t_key_is_refused_in_a_config_and_dropped_from_an_old_file(tmp_path):
+    """estimator.outlier_dof (the Student-t likelihood, replaced by the outlier mixture) in a
+    configuration: a ConfigError naming its successors. In a session file recorded before the
+    change (its stored configuration has the key): the file still resumes."""
+    with pytest.raises(ConfigError, match=r"estimator\.outlier_dof.*outlier_prob and estimator\.outlier_rad"):
+        config(**{"estimator.outlier_dof": 4.0})
+    cfg = config(**{"session.seed": 3})
+    old = tmp_path / "old.h5"
+    session = build_simulated(cfg, old, estimator=make_estimator(cfg),
+                              subscribers=((TrialFinished, lambda e: e.summary.index == 1 and session.runner.abort()),))
+    assert session.runner.run() == "aborted"
+    with h5py.File(old, "r+") as f:  # as the file of an earlier version stored it
+        text = f.attrs["config_toml"]
+        text = text.decode() if isinstance(text, bytes) else str(text)
+        assert "outlier_prob" in text
+        f.attrs["config_toml"] = text.replace("outlier_prob =", "outlier_dof = 4.0\noutlier_prob =")
+    resumed = resume_session(old, tmp_path / "new.h5", estimator=make_estimator(cfg))
+    assert resumed.runner.run() == "completed"
+    assert read_session(tmp_path / "new.h5").fixed["estimator/trials_done"] == 6
+
+
 def test_a_fixed_model_file_cannot_be_resumed_with_coadaptation(tmp_path):
     fixed = resolve({**SMALL, "estimator.coadapt": False, "protocol.trials_per_block": 12})
     old = tmp_path / "old.h5"
     session = build_simulated(fixed, old, estimator=make_estimator(fixed),
-                              subscribers=((EstimateReady, lambda e: e.trial == 2 and session.runner.abort()),))
+                              subscribers=((TrialFinished, lambda e: e.summary.index == 2 and session.runner.abort()),))
     assert session.runner.run() == "aborted"
     from core.errors import EstimatorError
 

@@ -12,7 +12,7 @@ from sessions.config import resolve
 from sessions.estimation import ParticleFilterEstimator, make_estimator
 from sessions.resources import load_preset
 from sessions.resume import resume_session
-from sessions.events import EstimateReady
+from sessions.events import TrialFinished
 from sessions.runner import TrialData
 from sessions.session_file import read_session
 from sessions.simulate import build_simulated
@@ -124,12 +124,12 @@ def test_restore_catches_up_on_trials_after_a_lagging_checkpoint(session_file):
 
 
 def test_an_interrupted_session_resumes_with_the_filter_state(tmp_path):
-    # long enough that the filter, which lags behind the virtual clock in its worker, reports
-    # trial 2 while the session still runs (with 6 trials a fast machine could finish first)
+    # aborted by the game thread after trial 2, whatever the filter's lag in its worker: the
+    # runner lets the filter catch up on the finished trials before it closes the file
     cfg = config(**{"session.seed": 8, "protocol.trials_per_block": 20})
     old = tmp_path / "old.h5"
     session = build_simulated(cfg, old, estimator=make_estimator(cfg),
-                              subscribers=((EstimateReady, lambda e: e.trial == 2 and session.runner.abort()),))
+                              subscribers=((TrialFinished, lambda e: e.summary.index == 2 and session.runner.abort()),))
     assert session.runner.run() == "aborted"
     before = read_session(old)
     done = int(before.fixed["estimator/trials_done"])
