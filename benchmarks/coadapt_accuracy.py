@@ -73,6 +73,32 @@ def run_filter(f, trials):
     return ests, sum(len(tr[0]) for tr in trials) / wall
 
 
+def keep_rows(path, rows) -> list[dict]:
+    """Write each row of the iterable ``rows`` to the CSV ``path`` as it comes (a killed run
+    keeps the rows done; the columns are the first row's); returns them as a list."""
+    done = []
+    with open(path, "w", newline="") as fh:
+        out = None
+        for row in rows:
+            if out is None:
+                out = csv.DictWriter(fh, fieldnames=list(row))
+                out.writeheader()
+            done.append(row)
+            out.writerow(row)
+            fh.flush()
+    print(f"wrote {path}")
+    return done
+
+
+def read_rows(paths: str) -> list[dict]:
+    """The rows of the CSVs ``paths`` (comma-separated) as :func:`keep_rows` wrote them."""
+    rows = []
+    for path in paths.split(","):
+        with open(path, newline="") as fh:
+            rows += list(csv.DictReader(fh))
+    return rows
+
+
 def print_table(rows):
     """The per-preset table (means over seeds) of docs/estimation.md, from rows as written to the CSV."""
     print("\n| participant | fixed RMSE | fixed coverage | co-adapted RMSE | co-adapted coverage | "
@@ -155,11 +181,7 @@ def main():
                     "e.g. of two processes that shared the presets")
     args = ap.parse_args()
     if args.table:
-        rows = []
-        for path in args.table.split(","):
-            with open(path, newline="") as fh:
-                rows += list(csv.DictReader(fh))
-        print_table(rows)
+        print_table(read_rows(args.table))
         return
 
     pooled = mean_model(list(POPULATION))
@@ -167,19 +189,9 @@ def main():
     settings = FilterSettings(n_particles=args.particles)
     co_settings = CoadaptSettings(learn=tuple(args.learn.split(",")), discount=args.discount,
                                   spread_floor=args.spread_floor, gauge_floor=args.gauge_floor)
-    rows = []
-    with open(args.csv, "w", newline="") as fh:  # each session's row as it is done: a killed run keeps them
-        out = None
-        for name in args.presets.split(","):
-            for seed in range(args.first_seed, args.first_seed + args.seeds):
-                row = session_row(name, seed, args.trials, pooled, prior, settings, co_settings)
-                if out is None:  # the columns are the first row's
-                    out = csv.DictWriter(fh, fieldnames=list(row))
-                    out.writeheader()
-                rows.append(row)
-                out.writerow(row)
-                fh.flush()
-    print(f"wrote {args.csv}")
+    rows = keep_rows(args.csv, (session_row(name, seed, args.trials, pooled, prior, settings, co_settings)
+                                for name in args.presets.split(",")
+                                for seed in range(args.first_seed, args.first_seed + args.seeds)))
     print_table(rows)
 
 

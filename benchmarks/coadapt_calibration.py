@@ -25,7 +25,6 @@ first and second half of the trials, and the fraction of gamma bands that hold.
 from __future__ import annotations
 
 import argparse
-import csv
 import tempfile
 from pathlib import Path
 
@@ -35,7 +34,7 @@ from core.filter import FilterSettings
 from core.filter.coadapt import PARAM_NAMES, CoadaptSettings, CoadaptiveFilter
 from sessions.config import POPULATION
 
-from coadapt_accuracy import add_prior_arguments, prior_from, record, run_filter  # noqa: E402
+from coadapt_accuracy import add_prior_arguments, keep_rows, prior_from, read_rows, record, run_filter  # noqa: E402
 from filter_accuracy import mean_model, score  # noqa: E402  (benchmarks/ is on sys.path)
 
 PRESET = """[preset]
@@ -122,28 +121,15 @@ def main():
     ap.add_argument("--table", help="only print the summary of these CSVs (comma-separated)")
     args = ap.parse_args()
     if args.table:
-        rows = []
-        for path in args.table.split(","):
-            with open(path, newline="") as fh:
-                rows += list(csv.DictReader(fh))
-        print_summary(rows)
+        print_summary(read_rows(args.table))
         return
 
     prior = prior_from(args)
     settings = FilterSettings(n_particles=args.particles)
     co_settings = CoadaptSettings(outlier_prob=args.outlier_prob)
-    rows = []
-    with tempfile.TemporaryDirectory() as folder, open(args.csv, "w", newline="") as fh:
-        out = None
-        for index in range(args.first, args.first + args.participants):
-            row = participant_row(index, folder, prior, settings, co_settings, args.trials)
-            if out is None:
-                out = csv.DictWriter(fh, fieldnames=list(row))
-                out.writeheader()
-            rows.append(row)
-            out.writerow(row)
-            fh.flush()
-    print(f"wrote {args.csv}")
+    with tempfile.TemporaryDirectory() as folder:
+        rows = keep_rows(args.csv, (participant_row(index, folder, prior, settings, co_settings, args.trials)
+                                    for index in range(args.first, args.first + args.participants)))
     print_summary(rows)
 
 
