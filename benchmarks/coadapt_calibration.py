@@ -8,7 +8,8 @@ virtual participants from exactly the priors the filter starts from: the six HML
 the population prior (:func:`sessions.estimation.population_prior`, the defaults of
 docs/estimation.md, or the options of :func:`coadapt_accuracy.add_prior_arguments`), and the
 start ``W_hat(0) = s R(theta) W`` from the "rotation" prior (theta uniform in degrees, s uniform
-in [0, ``prior_scale_max``]). Each is written as a preset TOML in a temporary folder, simulated
+in [0, ``prior_scale_max``]; without that prior's N(0, prior_std^2) offsets per entry, 0.02 by
+default, which a preset's misaligned start cannot express). Each is written as a preset TOML in a temporary folder, simulated
 (random curriculum, ``--trials`` trials), and filtered by the co-adapted filter (N =
 ``--particles``). If the filter is correct, the mean coverage over such participants is near
 0.90; if it is far below, the band is too narrow by the filter's fault (Monte Carlo, the
