@@ -68,13 +68,12 @@ def draw(index: int, prior, scale_max: float) -> tuple[str, dict]:
     return PRESET.format(index=index, params=params, theta=rotation, scale=scale), values
 
 
-def participant_row(index, folder, prior, settings, co_settings, n_trials) -> dict:
+def participant_row(index, folder, pooled, prior, settings, co_settings, n_trials) -> dict:
     """Draw, simulate and filter participant ``index``; its CSV row, printed as well."""
     text, values = draw(index, prior, settings.prior_scale_max)
     path = Path(folder) / f"drawn-{index}.toml"
     path.write_text(text, encoding="utf-8")
     mapping, trials, truth = record(str(path), index, n_trials)
-    pooled = mean_model(list(POPULATION))
     f = CoadaptiveFilter(pooled.params, pooled.w_hat0(mapping.W), mapping.phi, mapping.W, mapping.C,
                          prior, settings, co_settings, seed=index)
     ests, speed = run_filter(f, trials)
@@ -125,11 +124,11 @@ def main():
         print_summary(read_rows(args.table))
         return
 
-    prior = prior_from(args)
+    pooled, prior = mean_model(list(POPULATION)), prior_from(args)
     settings = FilterSettings(n_particles=args.particles)
     co_settings = CoadaptSettings(outlier_prob=args.outlier_prob)
     with tempfile.TemporaryDirectory() as folder:
-        rows = keep_rows(args.csv, (participant_row(index, folder, prior, settings, co_settings, args.trials)
+        rows = keep_rows(args.csv, (participant_row(index, folder, pooled, prior, settings, co_settings, args.trials)
                                     for index in range(args.first, args.first + args.participants)))
     print_summary(rows)
 

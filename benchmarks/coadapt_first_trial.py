@@ -36,7 +36,7 @@ from core.filter import FilterSettings
 from core.filter.coadapt import PARAM_NAMES, CoadaptSettings, CoadaptiveFilter
 from core.filter.coadapt_kernels import coadapt_trial
 from core.filter.kernels import systematic_indices
-from core.filter.particle import sample_steps, trial_samples, trial_seed, weighted_quantile
+from core.filter.particle import scaled_rotations, trial_seed, weighted_quantile
 from core.model import fme
 from sessions.config import POPULATION
 from sessions.resources import load_preset
@@ -47,32 +47,28 @@ from filter_accuracy import mean_model  # noqa: E402
 
 
 class FirstTrial:
-    """Trial 1 of a session, its priors, and the kernel's likelihood of it for any particles."""
+    """Trial 1 of a session as the filter ``f`` (a fresh CoadaptiveFilter) sees it, the filter's
+    priors, and its kernel's likelihood of the trial for any particles."""
 
-    def __init__(self, mapping, trial, params, prior, learn, settings, coadapt, seed):
-        self.mapping, self.settings, self.coadapt, self.seed = mapping, settings, coadapt, seed
-        self.mask = np.array([n in learn for n in PARAM_NAMES])
-        self.prior_mean = np.asarray(prior.log_mean)[self.mask]
-        self.prior_prec = np.linalg.inv(prior.covariance()[np.ix_(self.mask, self.mask)])
-        self.own = np.log(params.as_array()[:len(PARAM_NAMES)])
-        self.p = params.as_array()
-        self.D = np.sum(mapping.phi ** 2, axis=1)
-        t, q, x = trial_samples(0, *trial[:3], mapping.phi.shape[1])
-        self.x, self.z = np.ascontiguousarray(x), np.ascontiguousarray(q @ mapping.phi.T)
-        self.steps = sample_steps(t, params.dt, settings.max_gap_steps)
+    def __init__(self, f: CoadaptiveFilter, trial):
+        self.f = f
+        self.mask = np.array([n in f.coadapt.learn for n in PARAM_NAMES])
+        self.prior_mean = np.asarray(f.prior.log_mean)[self.mask]
+        self.prior_prec = np.linalg.inv(f.prior.covariance()[np.ix_(self.mask, self.mask)])
+        self.own = np.log(f.params.as_array()[:len(PARAM_NAMES)])
+        self.x, self.z, self.steps = f.observations(0, *trial[:3])
         self.target = np.asarray(trial[3], dtype=float)
 
     def w_hat0(self, lat):
         """W_hat(0) (n x 2 x 4) of the latents (n x 10): scale s, angle theta, 8 offsets."""
-        c, s = lat[:, 0] * np.cos(lat[:, 1]), lat[:, 0] * np.sin(lat[:, 1])
-        R = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
-        return R @ self.mapping.W + lat[:, 2:].reshape(-1, 2, 4)
+        return scaled_rotations(self.f.W, lat[:, 0], lat[:, 1]) + lat[:, 2:].reshape(-1, 2, 4)
 
     def log_prior(self, theta, lat):
         """Log prior density (up to a constant) of the learned log parameters and the latents."""
         d = theta[:, self.mask] - self.prior_mean
-        inside = (lat[:, 0] > 0) & (lat[:, 0] < self.settings.prior_scale_max)
-        offsets = -0.5 * np.sum(lat[:, 2:] ** 2, axis=1) / self.settings.prior_std ** 2
+        st = self.f.settings
+        inside = (lat[:, 0] > 0) & (lat[:, 0] < st.prior_scale_max)
+        offsets = -0.5 * np.sum(lat[:, 2:] ** 2, axis=1) / st.prior_std ** 2
         return np.where(inside, -0.5 * np.einsum("ni,ij,nj->n", d, self.prior_prec, d) + offsets, -np.inf)
 
     def log_likelihood(self, theta, lat):
@@ -80,9 +76,10 @@ class FirstTrial:
         the particles' W_hat at its end."""
         w_hat, th = np.ascontiguousarray(self.w_hat0(lat)), np.ascontiguousarray(theta.copy())
         logw = np.zeros(len(theta))
-        st, co = self.settings, self.coadapt
-        coadapt_trial(self.p, self.mapping.W, self.D, st.sigma_rad, co.outlier_prob, co.outlier_rad, self.z,
-                      self.x, self.steps, self.target, w_hat, th, logw, np.uint64(trial_seed(self.seed, 0)),
+        f = self.f
+        st, co = f.settings, f.coadapt
+        coadapt_trial(f.params.as_array(), f.W, f.D, st.sigma_rad, co.outlier_prob, co.outlier_rad, self.z,
+                      self.x, self.steps, self.target, w_hat, th, logw, np.uint64(trial_seed(f.seed, 0)),
                       0.0, 0.0, st.roughening, st.roughening_floor, co.shrink, co.floors(), co.gauge_spread,
                       st.reseed_std, np.zeros(8), co.expected_learning)
         if not np.array_equal(th, theta):  # the kernel resampled a particle it could not integrate
@@ -99,7 +96,7 @@ def ess(logw):
 def tempered(ft: FirstTrial, n: int, mh: int, rng):
     """The reference: (log parameters n x 6, W_hat after the trial n x 2 x 4, temperatures, MH
     acceptance rate)."""
-    st = ft.settings
+    st = ft.f.settings
     theta = np.tile(ft.own, (n, 1))
     theta[:, ft.mask] = ft.prior_mean + rng.standard_normal((n, ft.mask.sum())) @ np.linalg.cholesky(
         np.linalg.inv(ft.prior_prec)).T
@@ -189,7 +186,8 @@ def main():
         describe(f"filter ({est.resampled} resamplings, {time.perf_counter() - t0:.1f} s)", values,
                  np.array([fme(C, w, phi) for w in w_hat]), weights, true.as_array(), learn)
         t0 = time.perf_counter()
-        ft = FirstTrial(mapping, trials[0], true, prior, learn, settings, coadapt, fseed)
+        ft = FirstTrial(CoadaptiveFilter(true, pooled.w_hat0(mapping.W), phi, mapping.W, C, prior, settings,
+                                         coadapt, seed=fseed), trials[0])
         theta, w_end, temps, acc = tempered(ft, args.particles, args.mh, np.random.default_rng([fseed, 7]))
         describe(f"reference ({temps} temperatures, MH acceptance {acc:.2f}, {time.perf_counter() - t0:.0f} s)",
                  np.exp(theta), np.array([fme(C, w, phi) for w in w_end]), np.full(len(theta), 1.0 / len(theta)),

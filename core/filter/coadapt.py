@@ -218,7 +218,7 @@ class CoadaptiveFilter(ParticleFilter):
 
     def update(self, trial: int, t, q, x, target) -> CoadaptEstimate:
         """Filter one trial (arguments as :meth:`ParticleFilter.update`)."""
-        obs = self._observations(trial, t, q, x)
+        obs = self.observations(trial, t, q, x)
         if obs is None:
             return self._last
         x, z_obs, steps = obs

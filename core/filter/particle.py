@@ -177,6 +177,14 @@ def trial_samples(trial: int, t, q, x, n_joints: int):
     return t, q, x
 
 
+def scaled_rotations(W, scale, theta) -> np.ndarray:
+    """``s R(theta) W`` for each of the n pairs (``scale`` s, ``theta`` in rad): n x 2 x 4, the
+    misaligned starts of the "rotation" prior."""
+    c, s = scale * np.cos(theta), scale * np.sin(theta)
+    R = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)  # (n, 2, 2)
+    return R @ np.asarray(W, dtype=float)
+
+
 def prior_cloud(settings: FilterSettings, w_hat0, W, rng) -> np.ndarray:
     """The initial particles (N x 2 x 4): ``settings.prior`` "preset" draws them around
     ``w_hat0``; "rotation" around ``s R(theta) W`` with theta ~ U(-180, 180) degrees and
@@ -186,10 +194,7 @@ def prior_cloud(settings: FilterSettings, w_hat0, W, rng) -> np.ndarray:
         centres = np.broadcast_to(np.asarray(w_hat0, dtype=float), (n, 2, 4))
     else:
         theta = rng.uniform(-np.pi, np.pi, n)
-        scale = rng.uniform(0.0, settings.prior_scale_max, n)
-        c, s = scale * np.cos(theta), scale * np.sin(theta)
-        R = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)  # (n, 2, 2)
-        centres = R @ np.asarray(W, dtype=float)
+        centres = scaled_rotations(W, rng.uniform(0.0, settings.prior_scale_max, n), theta)
     return centres + settings.prior_std * rng.standard_normal((n, 2, 4))
 
 
@@ -255,7 +260,7 @@ class ParticleFilter:
         self._last = self._summarise(-1, self._w_hat, self._logw, (n, 0, 0, 0, np.inf))
 
     # -- the filter ----------------------------------------------------------------------------
-    def _observations(self, trial: int, t, q, x):
+    def observations(self, trial: int, t, q, x):
         """A trial's samples as the kernels take them (:func:`trial_samples` checks and cleans
         them): ``x`` (T, 2), ``z_obs`` (T, 4) the angles in synergy coordinates and ``steps``
         (T,) model steps before each sample; None when no sample is left."""
@@ -268,7 +273,7 @@ class ParticleFilter:
         """Filter one trial: ``t`` (T,) s, ``q`` (T, n) rad, ``x`` (T, 2) the cursor shown,
         ``target`` (2) game units. Returns the estimate after the trial's last sample.
         A sample repeating the previous one exactly (time stamp and angles) is dropped."""
-        obs = self._observations(trial, t, q, x)
+        obs = self.observations(trial, t, q, x)
         if obs is None:
             return self._last
         x, z_obs, steps = obs
