@@ -175,6 +175,8 @@ def main():
     ap.add_argument("--discount", type=float, default=CoadaptSettings().discount)
     ap.add_argument("--spread-floor", type=float, default=CoadaptSettings().spread_floor)
     ap.add_argument("--gauge-floor", type=float, default=CoadaptSettings().gauge_floor)
+    ap.add_argument("--start-trials", type=int, default=CoadaptSettings().start_trials,
+                    help="trials of the tempered start (0: none)")
     add_prior_arguments(ap)
     ap.add_argument("--csv", default="coadapt_accuracy.csv", help="per-session rows (current folder)")
     ap.add_argument("--table", help="only print the table of these CSVs (comma-separated), "
@@ -188,7 +190,8 @@ def main():
     prior = prior_from(args)
     settings = FilterSettings(n_particles=args.particles)
     co_settings = CoadaptSettings(learn=tuple(args.learn.split(",")), discount=args.discount,
-                                  spread_floor=args.spread_floor, gauge_floor=args.gauge_floor)
+                                  spread_floor=args.spread_floor, gauge_floor=args.gauge_floor,
+                                  start_trials=args.start_trials)
     rows = keep_rows(args.csv, (session_row(name, seed, args.trials, pooled, prior, settings, co_settings)
                                 for name in args.presets.split(",")
                                 for seed in range(args.first_seed, args.first_seed + args.seeds)))

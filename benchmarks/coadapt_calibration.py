@@ -20,7 +20,8 @@ gamma's 90 % band at trial 240 holds the true gamma; then the mean coverage, the
 first and second half of the trials, and the fraction of gamma bands that hold.
 
     python benchmarks/coadapt_calibration.py [--participants 20] [--first 1] [--trials 480]
-        [--particles 4000] [--outlier-prob 0.01] [--prior-shrink 0.2] [--csv coadapt_calibration.csv]
+        [--particles 4000] [--outlier-prob 0.01] [--start-trials 2] [--prior-shrink 0.2]
+        [--csv coadapt_calibration.csv]
     python benchmarks/coadapt_calibration.py --table a.csv,b.csv
 """
 from __future__ import annotations
@@ -116,6 +117,8 @@ def main():
     ap.add_argument("--trials", type=int, default=480)
     ap.add_argument("--particles", type=int, default=4000)
     ap.add_argument("--outlier-prob", type=float, default=CoadaptSettings().outlier_prob)
+    ap.add_argument("--start-trials", type=int, default=CoadaptSettings().start_trials,
+                    help="trials of the tempered start (0: none)")
     add_prior_arguments(ap)
     ap.add_argument("--csv", default="coadapt_calibration.csv", help="per-participant rows (current folder)")
     ap.add_argument("--table", help="only print the summary of these CSVs (comma-separated)")
@@ -126,7 +129,7 @@ def main():
 
     pooled, prior = mean_model(list(POPULATION)), prior_from(args)
     settings = FilterSettings(n_particles=args.particles)
-    co_settings = CoadaptSettings(outlier_prob=args.outlier_prob)
+    co_settings = CoadaptSettings(outlier_prob=args.outlier_prob, start_trials=args.start_trials)
     with tempfile.TemporaryDirectory() as folder:
         rows = keep_rows(args.csv, (participant_row(index, folder, pooled, prior, settings, co_settings, args.trials)
                                     for index in range(args.first, args.first + args.participants)))

@@ -47,6 +47,8 @@ def main():
     ap.add_argument("--discount", type=float, default=CoadaptSettings().discount)
     ap.add_argument("--spread-floor", type=float, default=CoadaptSettings().spread_floor)
     ap.add_argument("--gauge-floor", type=float, default=CoadaptSettings().gauge_floor)
+    ap.add_argument("--start-trials", type=int, default=CoadaptSettings().start_trials,
+                    help="trials of the tempered start (0: none)")
     ap.add_argument("--prior", default="preset", help='W_hat(0) prior of both filters: "preset" or "rotation"')
     add_prior_arguments(ap)
     ap.add_argument("--seed", type=int, default=1)
@@ -59,7 +61,8 @@ def main():
     pooled = mean_model(list(POPULATION))
     settings = FilterSettings(n_particles=args.particles, sigma_rad=args.sigma_rad, prior=args.prior)
     co_settings = CoadaptSettings(learn=tuple(args.learn.split(",")), discount=args.discount,
-                                  spread_floor=args.spread_floor, gauge_floor=args.gauge_floor)
+                                  spread_floor=args.spread_floor, gauge_floor=args.gauge_floor,
+                                  start_trials=args.start_trials)
     prior = prior_from(args)
     filters = {
         "fixed (own fit s01)": ParticleFilter(own.params, own.w_hat0(W), phi, W, C, settings, seed=args.seed),

@@ -56,6 +56,8 @@ BOUNDS = {
     "estimator.coadapt_gauge_floor": (float, 0.0, 1.0, False),
     "estimator.outlier_prob": (float, 0.0, 0.5, False),
     "estimator.outlier_rad": (float, 0.0, 10.0, True),
+    "estimator.coadapt_start_trials": (int, 0, 100, False),
+    "estimator.coadapt_start_moves": (int, 1, 100, False),
 }
 
 
@@ -104,7 +106,8 @@ POPULATION = tuple(f"kamboj2024-s0{i}" for i in range(1, 7))
 #: ``[estimator]`` keys of the co-adaptation (``coadapt = true``) -> CoadaptSettings field.
 COADAPT_FIELDS = {"coadapt_params": "learn", "coadapt_discount": "discount",
                   "coadapt_spread_floor": "spread_floor", "coadapt_gauge_floor": "gauge_floor",
-                  "outlier_prob": "outlier_prob", "outlier_rad": "outlier_rad"}
+                  "outlier_prob": "outlier_prob", "outlier_rad": "outlier_rad",
+                  "coadapt_start_trials": "start_trials", "coadapt_start_moves": "start_moves"}
 
 
 def _estimator_schema() -> tuple[dict, dict]:

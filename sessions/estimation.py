@@ -25,6 +25,8 @@ Keys of ``[estimator]`` (defaults in resources/default_config.toml; docs/estimat
 | coadapt_gauge_floor | smallest SD of the move along the gauge of eta, mu and k_P |
 | outlier_prob | probability of the likelihood's outlier component (robust to glove spikes; 0: Gaussian) |
 | outlier_rad | SD of the outlier component's extra noise per joint, rad |
+| coadapt_start_trials | first trials sampled by the tempered start (SMC sampler with MH moves; 0: none) |
+| coadapt_start_moves | Metropolis-Hastings steps per temperature of that start |
 """
 from __future__ import annotations
 

@@ -21,6 +21,7 @@ import numpy as np
 from core.errors import EstimatorError
 from core.filter.coadapt_kernels import GAUGE, N_THETA, coadapt_trial
 from core.filter.kernels import ess_of, normalized_weights
+from core.filter.tempered_start import TemperedStart
 from core.filter.particle import (FilterEstimate, FilterSettings, ParticleFilter, trial_seed,
                                   weighted_quantile)
 from core.model import HMLParams
@@ -135,7 +136,9 @@ class CoadaptSettings:
     W_hat learns from the expected d d^T (the particle's noise-free d plus the variance the
     perceptual noise adds, module coadapt_kernels) instead of from a private noise draw per
     particle, which the weights would punish as W_hat jitter (False: the fixed filter's noisy
-    learning, for comparison)."""
+    learning, for comparison); start_trials: the first trials sampled by the tempered start
+    (:mod:`core.filter.tempered_start`; 0: the sequential filter from the first sample);
+    start_moves: Metropolis-Hastings steps per temperature of that start (>= 1)."""
 
     learn: tuple = LEARNED
     discount: float = 0.9
@@ -144,6 +147,8 @@ class CoadaptSettings:
     outlier_prob: float = 0.01
     outlier_rad: float = 1.0
     expected_learning: bool = True
+    start_trials: int = 2
+    start_moves: int = 2
 
     def __post_init__(self):
         unknown = [p for p in self.learn if p not in PARAM_NAMES]
@@ -160,6 +165,14 @@ class CoadaptSettings:
             raise EstimatorError(f"outlier_prob must be a number in [0, 0.5], got {self.outlier_prob!r}")
         if not (np.isfinite(self.outlier_rad) and self.outlier_rad > 0):
             raise EstimatorError(f"outlier_rad must be a finite number > 0 (rad), got {self.outlier_rad!r}")
+        for key, least in (("start_trials", 0), ("start_moves", 1)):
+            value = getattr(self, key)
+            if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= least):
+                raise EstimatorError(f"{key} must be an integer >= {least}, got {value!r}")
+        if self.start_trials and not self.expected_learning:
+            raise EstimatorError("the tempered start (start_trials > 0) needs expected_learning: with a "
+                                 "private noise draw per particle the likelihood of a trial is not a function "
+                                 "of the parameters; set start_trials = 0")
 
     @property
     def gauge_spread(self) -> float:
@@ -171,9 +184,13 @@ class CoadaptSettings:
         """Liu-West shrinkage a = (3 delta - 1) / (2 delta)."""
         return (3.0 * self.discount - 1.0) / (2.0 * self.discount)
 
+    def learned(self) -> np.ndarray:
+        """True for each learned parameter (6, PARAM_NAMES order)."""
+        return np.array([p in self.learn for p in PARAM_NAMES])
+
     def floors(self) -> np.ndarray:
         """spread_floor for each learned parameter, 0 for the others (6, PARAM_NAMES order)."""
-        return np.array([self.spread_floor if p in self.learn else 0.0 for p in PARAM_NAMES])
+        return np.where(self.learned(), self.spread_floor, 0.0)
 
 
 @dataclass(frozen=True)
@@ -212,6 +229,16 @@ class CoadaptiveFilter(ParticleFilter):
         self._theta = np.ascontiguousarray(theta)
         self._outliers = 0
         super().__init__(params, w_hat0, phi, W, C, settings, seed)
+        #: the tempered start while it lasts (its first coadapt.start_trials trials), then None
+        self._start = None
+        if coadapt.start_trials:
+            self._start = TemperedStart(self, self._theta, w_hat0,
+                                        np.random.default_rng(np.random.SeedSequence([int(seed), 4])))
+        if self._start is not None and not self._start.moving.any():
+            self._start = None  # a prior that is one point: nothing to sample
+        if self._start is not None:
+            self._w_hat = np.ascontiguousarray(self._start.w_end)
+            self._last = self._summarise(-1, self._w_hat, self._logw, (n, 0, 0, 0, np.inf))
 
     def use_all_cores(self) -> None:
         """Nothing to do: the co-adapted filter has one kernel, on one thread."""
@@ -227,12 +254,14 @@ class CoadaptiveFilter(ParticleFilter):
             theta = self._theta.copy()
             logw = self._logw.copy()
         st, co = self.settings, self.coadapt
+        if self._start is not None and trial < co.start_trials:
+            return self._update_start(trial, x, z_obs, steps, target)
         n_res, n_rec, n_miss, min_ess, n_out = coadapt_trial(
             self._p, self.W, self.D, st.sigma_rad, float(co.outlier_prob), float(co.outlier_rad), z_obs, x, steps,
             np.asarray(target, dtype=float), w_hat, theta, logw, np.uint64(trial_seed(self.seed, trial)),
             st.trial_drift, st.resample_below * st.n_particles, st.roughening, st.roughening_floor,
             co.shrink, co.floors(), co.gauge_spread, st.reseed_std, self.w_hat0.reshape(8),
-            co.expected_learning)
+            co.expected_learning, True, np.full(4, np.nan), np.zeros(1))
         est = self._summarise(trial, w_hat, logw, (ess_of(logw), n_res, n_rec, n_miss, min_ess),
                               theta, n_out)
         with self._lock:
@@ -241,6 +270,23 @@ class CoadaptiveFilter(ParticleFilter):
             self._logw = logw
             self._last = est
             self.trials_done = trial + 1
+        return est
+
+    def _update_start(self, trial, x, z_obs, steps, target) -> CoadaptEstimate:
+        """A start trial: the tempered start's cloud, with equal weights (its resamplings are
+        its temperatures, its smallest ESS N / 2)."""
+        theta, w_hat, temps, _, n_miss, n_out = self._start.add(trial, x, z_obs, steps, target)
+        n = self.settings.n_particles
+        logw = np.zeros(n)
+        est = self._summarise(trial, w_hat, logw, (float(n), temps, 0, n_miss, n / 2), theta, n_out)
+        with self._lock:
+            self._w_hat = np.ascontiguousarray(w_hat)
+            self._theta = np.ascontiguousarray(theta)
+            self._logw = logw
+            self._last = est
+            self.trials_done = trial + 1
+            if self.trials_done >= self.coadapt.start_trials:
+                self._start = None
         return est
 
     def _summarise(self, trial, w_hat, logw, stats, theta=None, outliers=0) -> CoadaptEstimate:
@@ -286,4 +332,5 @@ class CoadaptiveFilter(ParticleFilter):
                                  f"NaN (expected {n} x {N_THETA}); resume with the same [estimator] settings")
         with self._lock:
             self._theta = np.ascontiguousarray(theta)
+            self._start = None  # its latents are not in the checkpoint: the sequential filter goes on
         super().restore(state)

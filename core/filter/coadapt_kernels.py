@@ -283,7 +283,7 @@ def _resample(st, logw, weights, idx, work, state, rough_h, rough_floor, shrink,
 def coadapt_trial(fixed, W, D, sigma_rad, outlier_prob, outlier_rad, z_obs, x_obs, steps, target, w_hat,
                   theta, logw,
                   seed, trial_drift, resample_below, rough_h, rough_floor, shrink, theta_floor,
-                  gauge_floor, reseed_std, fallback_mean, expected):
+                  gauge_floor, reseed_std, fallback_mean, expected, drop_overflowed, g_given, log_norm):
     """Run the co-adapted filter over one trial's samples, in place on ``w_hat`` (N x 2 x 4),
     ``theta`` (N x 6, log parameters) and ``logw`` (N). ``fixed`` (8) supplies a and dt.
 
@@ -301,8 +301,15 @@ def coadapt_trial(fixed, W, D, sigma_rad, outlier_prob, outlier_rad, z_obs, x_ob
     least ``theta_floor^2`` per parameter (6, log units; 0 for a parameter not learned), so that
     a cloud whose weights fell on one particle in one step can still spread again. After the
     last sample, particles whose W_hat is not finite (parameters the Euler step cannot
-    integrate) are resampled away. ``expected``: learning from the expected d d^T (module
-    docstring); False gives the fixed filter's noisy learning.
+    integrate) are resampled away (``drop_overflowed``; False: they keep ``logw = -inf`` and
+    their non-finite W_hat, so that a likelihood pass with ``resample_below = 0`` leaves every
+    particle in its place, :mod:`core.filter.tempered_start`). ``expected``: learning from the
+    expected d d^T (module docstring); False gives the fixed filter's noisy learning.
+    ``g_given`` (4): the diagonal of G the covariance decays with (module docstring); NaN: from
+    the cloud at the trial start, as the filter does; given, each particle's likelihood depends
+    on its own values alone. ``log_norm`` (1): the constants subtracted from the log weights
+    (the best particle's at each sample) are added to ``log_norm[0]``, so that without
+    resampling ``logw + log_norm[0]`` is the initial ``logw`` plus the trial's log likelihood.
 
     Returns ``(n_resampled, n_recovered, n_missing, min_ess, n_outliers)``; an outlier is an
     observation whose outlier probability ``1 - rho``, weighted over the cloud, exceeds 1/2.
@@ -354,11 +361,14 @@ def coadapt_trial(fixed, W, D, sigma_rad, outlier_prob, outlier_rad, z_obs, x_ob
     decay_q = 1.0 - 2.0 * fixed[A] * dt
     inc = np.empty((2, 4))
     g_bar = np.zeros(4)
-    normalized_weights(logw, weights)
-    gauge_mean(w_hat, pe, weights, mean8)
-    if np.all(np.isfinite(mean8)):
-        for j in range(4):
-            g_bar[j] = mean8[j] * mean8[j] + mean8[4 + j] * mean8[4 + j]
+    if np.all(np.isfinite(g_given)):
+        g_bar[:] = g_given
+    else:
+        normalized_weights(logw, weights)
+        gauge_mean(w_hat, pe, weights, mean8)
+        if np.all(np.isfinite(mean8)):
+            for j in range(4):
+                g_bar[j] = mean8[j] * mean8[j] + mean8[4 + j] * mean8[4 + j]
     for k in range(T):
         sample = sample_seed(seed, k)
         seed_state(sample, state)  # the sample's own stream: re-seeding and resampling
@@ -458,6 +468,7 @@ def coadapt_trial(fixed, W, D, sigma_rad, outlier_prob, outlier_rad, z_obs, x_ob
             continue
         out_mean = 0.0
         wsum = 0.0
+        log_norm[0] += best
         for i in range(n):
             logw[i] = ll[i] - best
             wi = math.exp(logw[i])
@@ -487,7 +498,7 @@ def coadapt_trial(fixed, W, D, sigma_rad, outlier_prob, outlier_rad, z_obs, x_ob
         if not ok:
             logw[i] = -np.inf
             n_bad += 1
-    if 0 < n_bad < n:
+    if drop_overflowed and 0 < n_bad < n:
         n_res += 1
         _resample(st, logw, weights, idx, work, state, rough_h, rough_floor, shrink, theta_floor, gauge_floor,
                   fixed)

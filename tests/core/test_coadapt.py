@@ -220,7 +220,8 @@ def test_without_spread_and_with_a_gaussian_likelihood_it_is_the_fixed_filter(se
     phi, W, C, data, _ = session
     own = ParamPrior(tuple(np.log(PARAMS.as_array()[:6])), (0.0,) * 6)
     co = CoadaptiveFilter(PARAMS, W_HAT0, phi, W, C, own, FilterSettings(n_particles=200),
-                          CoadaptSettings(spread_floor=0.0, outlier_prob=0.0, expected_learning=False),
+                          CoadaptSettings(spread_floor=0.0, outlier_prob=0.0, expected_learning=False,
+                                          start_trials=0),
                           seed=3)
     fixed = ParticleFilter(PARAMS, W_HAT0, phi, W, C, FilterSettings(n_particles=200), seed=3)
     resampled = 0
