@@ -2,8 +2,12 @@
 
 Ten trials of a simulated `default` session are recorded once; each filter (N particles)
 filters them after a warm-up (numba compiled and cached). Printed: samples per second and the
-multiple of real time (100 samples/s). Acceptance for the co-adapted filter at N = 2000:
->= 2000 samples/s (20 x real time). Run on a quiet machine; under load the figures drop.
+multiple of real time (100 samples/s) of the fixed filter and of the co-adapted one's
+sequential kernel (what it runs after its start). Acceptance for the co-adapted filter at
+N = 2000: >= 2000 samples/s (20 x real time). Then the tempered start of the co-adapted filter
+(``CoadaptSettings.start_trials`` trials, :mod:`core.filter.tempered_start`): the seconds each
+of its trials takes against the trial's own duration, and the lag the estimate has behind the
+session when the start ends. Run on a quiet machine; under load the figures drop.
 
     python benchmarks/bench_coadapt.py [--particles 2000] [--trials 10] [--repeats 3]
 """
@@ -14,7 +18,7 @@ import os
 import time
 
 from core.filter import FilterSettings, ParticleFilter
-from core.filter.coadapt import CoadaptiveFilter
+from core.filter.coadapt import CoadaptSettings, CoadaptiveFilter
 from sessions.config import POPULATION
 from sessions.estimation import population_prior
 from sessions.resources import load_preset
@@ -34,7 +38,8 @@ def main():
     common = (preset.params, preset.w_hat0(mapping.W), mapping.phi, mapping.W, mapping.C)
     settings = FilterSettings(n_particles=args.particles)
     make = {"fixed": lambda: ParticleFilter(*common, settings, seed=1),
-            "co-adapted": lambda: CoadaptiveFilter(*common, population_prior(POPULATION), settings, seed=1)}
+            "co-adapted": lambda: CoadaptiveFilter(*common, population_prior(POPULATION), settings,
+                                                   CoadaptSettings(start_trials=0), seed=1)}
     print(f"{samples} samples in {len(trials)} trials, N = {args.particles}, load average "
           f"{os.getloadavg()[0]:.1f}")
     for name, new in make.items():
@@ -47,6 +52,19 @@ def main():
                 f.update(k, *tr)
             best = max(best, samples / (time.perf_counter() - t0))
         print(f"{name}: {best:.0f} samples/s ({best / 100:.0f} x real time), best of {args.repeats}")
+    co = CoadaptSettings()
+    f = CoadaptiveFilter(*common, population_prior(POPULATION), settings, co, seed=1)
+    spent = played = 0.0
+    for k in range(min(co.start_trials, len(trials))):
+        t0 = time.perf_counter()
+        est = f.update(k, *trials[k])
+        took, lasted = time.perf_counter() - t0, len(trials[k][0]) / 100
+        spent, played = spent + took, played + lasted
+        print(f"tempered start, trial {k + 1}: {took:.1f} s for a trial of {lasted:.1f} s "
+              f"({est.resampled} temperatures, {co.start_moves} moves each)")
+    if co.start_trials:
+        print(f"the start's estimate comes {spent - played:.0f} s after its last trial ends (the sequential "
+              "kernel then catches up at the speed above)")
 
 
 if __name__ == "__main__":

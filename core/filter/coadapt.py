@@ -5,10 +5,13 @@ when the participant is not that model its band is confidently wrong. :class:`Co
 learns the HML parameters [gamma, eta, mu, k_P, sigma_u, sigma_q] together with W_hat: every
 particle carries its own values (as logarithms, so they stay positive), drawn at the start
 from a population prior (:class:`ParamPrior`, by default the spread of the six published
-fits), kept from degenerating by the Liu-West kernel move at each resampling, and weighted with
-a heavy-tailed (Student-t) likelihood so that glove spikes do not collapse the cloud. The
-kernel is :func:`core.filter.coadapt_kernels.coadapt_trial`; docs/estimation.md has the method
-and its references.
+fits). The first ``start_trials`` trials are sampled by the tempered start
+(:mod:`core.filter.tempered_start`: an SMC sampler whose Metropolis-Hastings moves see the
+whole history, so the first, most informative trials do not place the cloud by Monte Carlo
+accident); after them the kernel :func:`core.filter.coadapt_kernels.coadapt_trial` goes on
+sample by sample, the parameters kept from degenerating by the Liu-West kernel move at each
+resampling, the weights from a Gaussian likelihood with an outlier component so that glove
+spikes do not collapse the cloud. docs/estimation.md has the method and its references.
 
 Pure numerics, like :mod:`core.filter.particle`; the runner's adapter is :mod:`sessions.estimation`.
 """

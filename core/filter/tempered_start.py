@@ -11,23 +11,28 @@ How: while the history is short, the state of a particle is static: its learned 
 parameters and the latents of its W_hat(0) (the "rotation" prior's ``a = s (cos theta,
 sin theta)`` and the 8 offsets N(0, prior_std^2); the "preset" prior's offsets alone). Without
 the trial drift and with expected learning the W_hat that follows is a deterministic function
-of these and the observations, so the likelihood of the trials so far is exact for any
-particle (one pass of the filter's kernel without resampling). Each start trial is then added
-like a new batch of data in Chopin's IBIS sampler ("A sequential particle filter method for
-static models", Biometrika 89, 2002): its likelihood is raised to a power that grows from 0 to 1
-in steps that keep the effective sample size at N / 2 (adaptive tempering; Del Moral, Doucet
-& Jasra, "Sequential Monte Carlo samplers", JRSS B 68, 2006; Jasra et al., Scand. J. Stat. 38,
-2011); after each step the cloud is resampled and moved by random-walk Metropolis-Hastings
-steps whose target is the prior times the likelihood of the earlier trials times the tempered
-one of this trial. The proposal's covariance is the cloud's own, scaled by 2.38 / sqrt(d)
-(Roberts, Gelman & Gilks 1997), and the scale adapts to the acceptance rate. A proposal and its
-current particle are evaluated in one pass, since the kernel's log weights are relative to the
-best particle of the pass. After the start the cloud has equal weights and the sequential
-filter continues from its W_hat.
+of these and the observations, so the likelihood of the data so far is exact for any particle:
+one pass of the filter's kernel without resampling, with G held at the cloud's value at the
+trial's start and the kernel's log normaliser added back, so that a particle's likelihood does
+not depend on the other particles of its pass. The data enter like new batches in Chopin's IBIS
+sampler ("A sequential particle filter method for static models", Biometrika 89, 2002), in
+stages: a trial's first n / 2^j samples, j = J, ..., 1, 0 (:func:`stages`), so that the first
+samples, cheap to pass over, remove the prior's hopeless regions before the long passes come.
+Within a stage the new samples' likelihood is raised to a power that grows from 0 to 1 in steps
+that keep the effective sample size at N / 2 (adaptive tempering; Del Moral, Doucet & Jasra,
+"Sequential Monte Carlo samplers", JRSS B 68, 2006; Jasra et al., Scand. J. Stat. 38, 2011);
+after each step the cloud is resampled and moved by random-walk Metropolis-Hastings steps whose
+target is the prior times the likelihood of the data before the stage times the tempered one of
+the stage's samples. The proposal's covariance is the cloud's own, scaled by 2.38 / sqrt(d)
+(Roberts, Gelman & Gilks 1997), the scale adapted to keep the acceptance rate in [0.15, 0.35].
+After the start the cloud has equal weights and the sequential filter continues from its W_hat.
 
-Cost: per temperature ``moves`` passes of 2N particles over all start trials so far, so about
-``temperatures x moves x 2 x (k + 1)`` trials' worth of filtering for start trial k (printed by
-``benchmarks/bench_coadapt.py``). Pure numerics like the rest of :mod:`core.filter`.
+Cost: per temperature ``start_moves`` passes of N proposals over the start trials so far (the
+stage's trial once up to the stage's end and, while tempering, once up to its start), so the
+k-th start trial costs about k + 1.5 times its temperatures times start_moves trials of
+filtering: 20 to 70 s at N = 2000 for a recorded first trial (``benchmarks/bench_coadapt.py``).
+The session's estimator thread does it; the GUI and the game go on, and the estimates of the
+first trials come late. Pure numerics like the rest of :mod:`core.filter`.
 """
 from __future__ import annotations
 
