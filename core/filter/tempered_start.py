@@ -94,7 +94,7 @@ class TemperedStart:
         self.lat = np.concatenate([(scale * np.cos(angle))[:, None], (scale * np.sin(angle))[:, None],
                                    st.prior_std * rng.standard_normal((n, 8))], axis=1)
         self.moving = np.concatenate([self.learned, [self.rotation] * 2, [st.prior_std > 0] * 8])
-        self.trials = []  # (trial, x, z_obs, steps, target) of the start trials so far
+        self.trials = []  # (trial, x, z_obs, steps, target, G diagonal) of the start trials so far
         self.w_end = self.w_hat0(self.lat)  # each particle's W_hat after the data so far
         self.done = np.zeros(n)  # each particle's log likelihood of the data before the stage
         self.mark = 0  # samples of the last trial in self.done
