@@ -30,6 +30,7 @@ Keys of ``[estimator]`` (defaults in resources/default_config.toml; docs/estimat
 """
 from __future__ import annotations
 
+import time
 
 import numpy as np
 
@@ -101,6 +102,8 @@ class ParticleFilterEstimator(Estimator):
         """Filter one finished trial (a :class:`core.estimator.TrialData`); returns the
         /estimates row and, under "messages", what the runner should log as events."""
         f = self._need_filter()
+        starting = isinstance(f, CoadaptiveFilter) and f.starting
+        began = time.perf_counter()
         est = f.update(trial.index, trial.t, trial.q, trial.x, trial.target)
         row = {"w_hat_mean": est.w_hat_mean, "w_hat_std": est.w_hat_std, "fme_mean": est.fme_mean,
                "fme_lo": est.fme_lo, "fme_hi": est.fme_hi, "ess": est.ess}
@@ -113,6 +116,11 @@ class ParticleFilterEstimator(Estimator):
                             f"below {COADAPT_MIN_PARTICLES} its 90 % band is too narrow (it holds the "
                             f"true skill far less often than 90 %), set estimator.particles = "
                             f"{COADAPT_MIN_PARTICLES} or more")
+        if starting:
+            messages.append(f"particle filter: tempered start, trial {trial.index + 1} of "
+                            f"{self.coadapt.start_trials}: {est.resampled} temperatures in "
+                            f"{time.perf_counter() - began:.1f} s (its estimates come late; "
+                            "estimator.coadapt_start_trials = 0 turns it off, docs/estimation.md)")
         if est.recovered:
             messages.append(f"particle filter: the cloud degenerated {est.recovered} time(s) in trial "
                             f"{trial.index + 1} (all weights zero or NaN) and was re-seeded around the "

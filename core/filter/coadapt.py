@@ -243,6 +243,11 @@ class CoadaptiveFilter(ParticleFilter):
             self._w_hat = np.ascontiguousarray(self._start.w_end)
             self._last = self._summarise(-1, self._w_hat, self._logw, (n, 0, 0, 0, np.inf))
 
+    @property
+    def starting(self) -> bool:
+        """True while the tempered start lasts: the next trial goes to it."""
+        return self._start is not None
+
     def use_all_cores(self) -> None:
         """Nothing to do: the co-adapted filter has one kernel, on one thread."""
 

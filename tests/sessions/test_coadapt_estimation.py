@@ -112,6 +112,14 @@ def test_too_few_particles_for_coadaptation_are_logged_once(session_file, tmp_pa
     assert not any("estimator.particles" in m for m in messages)
 
 
+def test_the_tempered_start_is_logged_for_each_of_its_trials(session_file):
+    """Its trials' estimates come late: the event log says so, with the time each took."""
+    events = read_session(session_file).tables["events"]
+    start = [m for m in events["message"] if "tempered start" in m]
+    assert [m.split(":")[1].strip() for m in start] == ["tempered start, trial 1 of 2", "tempered start, trial 2 of 2"]
+    assert all(" temperatures in " in m for m in start)
+
+
 def test_an_interrupted_coadapted_session_resumes_with_its_parameter_cloud(tmp_path, monkeypatch):
     cfg = config(**{"session.seed": 8, "protocol.trials_per_block": 12})
     old = tmp_path / "old.h5"
