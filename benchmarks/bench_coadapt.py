@@ -5,11 +5,11 @@ filters them after a warm-up (numba compiled and cached). Printed: samples per s
 multiple of real time (100 samples/s) of the fixed filter and of the co-adapted one's
 sequential kernel (what it runs after its start). Acceptance for the co-adapted filter at
 N = 2000: >= 2000 samples/s (20 x real time). Then the tempered start of the co-adapted filter
-(``CoadaptSettings.start_trials`` trials, :mod:`core.filter.tempered_start`): the seconds each
+(``--start-trials`` trials, :mod:`core.filter.tempered_start`, an option): the seconds each
 of its trials takes against the trial's own duration, and the lag the estimate has behind the
 session when the start ends. Run on a quiet machine; under load the figures drop.
 
-    python benchmarks/bench_coadapt.py [--particles 2000] [--trials 10] [--repeats 3]
+    python benchmarks/bench_coadapt.py [--particles 2000] [--trials 10] [--repeats 3] [--start-trials 2]
 """
 from __future__ import annotations
 
@@ -31,6 +31,7 @@ def main():
     ap.add_argument("--particles", type=int, default=2000)
     ap.add_argument("--trials", type=int, default=10)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--start-trials", type=int, default=2, help="trials of the tempered start timed (0: none)")
     args = ap.parse_args()
     mapping, trials, _ = record("default", 1, args.trials)
     preset = load_preset("default")
@@ -52,7 +53,7 @@ def main():
                 f.update(k, *tr)
             best = max(best, samples / (time.perf_counter() - t0))
         print(f"{name}: {best:.0f} samples/s ({best / 100:.0f} x real time), best of {args.repeats}")
-    co = CoadaptSettings()
+    co = CoadaptSettings(start_trials=args.start_trials)
     f = CoadaptiveFilter(*common, population_prior(POPULATION), settings, co, seed=1)
     spent = played = 0.0
     for k in range(min(co.start_trials, len(trials))):

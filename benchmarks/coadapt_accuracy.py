@@ -16,7 +16,7 @@ share one preset's seeds.
 
     python benchmarks/coadapt_accuracy.py [--presets default,kamboj2024-s01,...] [--seeds 5]
         [--first-seed 1] [--trials 480] [--particles 4000] [--learn gamma,eta,k_P]
-        [--discount 0.9] [--prior-shrink 0.2] [--prior-widen 1] [--prior-gauge-sd 0]
+        [--discount 0.9] [--start-trials 0] [--prior-shrink 0.2] [--prior-widen 1] [--prior-gauge-sd 0]
         [--csv coadapt_accuracy.csv]
     python benchmarks/coadapt_accuracy.py --table a.csv,b.csv
 """

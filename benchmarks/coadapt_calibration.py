@@ -20,7 +20,7 @@ gamma's 90 % band at trial 240 holds the true gamma; then the mean coverage, the
 first and second half of the trials, and the fraction of gamma bands that hold.
 
     python benchmarks/coadapt_calibration.py [--participants 20] [--first 1] [--trials 480]
-        [--particles 4000] [--outlier-prob 0.01] [--start-trials 2] [--prior-shrink 0.2]
+        [--particles 4000] [--outlier-prob 0.01] [--start-trials 0] [--prior-shrink 0.2]
         [--csv coadapt_calibration.csv]
     python benchmarks/coadapt_calibration.py --table a.csv,b.csv
 """

@@ -75,8 +75,7 @@ def main():
                          CoadaptSettings(learn=tuple(args.learn.split(",")), discount=args.discount,
                                          spread_floor=args.spread_floor, gauge_floor=args.gauge_floor,
                                          outlier_prob=args.outlier_prob, outlier_rad=args.outlier_rad,
-                                         expected_learning=not args.noisy_learning,
-                                         start_trials=0 if args.noisy_learning else CoadaptSettings().start_trials),
+                                         expected_learning=not args.noisy_learning),
                          seed=args.filter_seed)
     print("true     " + " ".join(f"{n} {v:.3g}" for n, v in zip(PARAM_NAMES, true.as_array())))
     rows = []

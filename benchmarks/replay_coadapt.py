@@ -11,8 +11,8 @@ estimate should follow. Acceptance: the block means of the co-adapted FME estima
 from block to block, and their Spearman correlation with the block means of RE is >= 0.8.
 
     python benchmarks/replay_coadapt.py [--data ../shared/data/kamboj2024_subject01.mat]
-        [--particles 4000] [--sigma-rad 0.01] [--learn gamma,eta,k_P] [--prior-shrink 0.2] [--prior-widen 1]
-        [--prior-gauge-sd 0]
+        [--particles 4000] [--sigma-rad 0.01] [--learn gamma,eta,k_P] [--start-trials 0] [--prior-shrink 0.2]
+        [--prior-widen 1] [--prior-gauge-sd 0]
         [--out replay_coadapt.png]
 """
 from __future__ import annotations

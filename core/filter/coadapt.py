@@ -5,7 +5,7 @@ when the participant is not that model its band is confidently wrong. :class:`Co
 learns the HML parameters [gamma, eta, mu, k_P, sigma_u, sigma_q] together with W_hat: every
 particle carries its own values (as logarithms, so they stay positive), drawn at the start
 from a population prior (:class:`ParamPrior`, by default the spread of the six published
-fits). The first ``start_trials`` trials are sampled by the tempered start
+fits). With ``start_trials`` the first trials are sampled by the tempered start
 (:mod:`core.filter.tempered_start`: an SMC sampler whose Metropolis-Hastings moves see the
 whole history, so the first, most informative trials do not place the cloud by Monte Carlo
 accident); after them the kernel :func:`core.filter.coadapt_kernels.coadapt_trial` goes on
@@ -140,7 +140,9 @@ class CoadaptSettings:
     perceptual noise adds, module coadapt_kernels) instead of from a private noise draw per
     particle, which the weights would punish as W_hat jitter (False: the fixed filter's noisy
     learning, for comparison); start_trials: the first trials sampled by the tempered start
-    (:mod:`core.filter.tempered_start`; 0: the sequential filter from the first sample);
+    (:mod:`core.filter.tempered_start`; 0, the default: the sequential filter from the first
+    sample; on simulated participants 2 makes the band far better, on the real participant
+    of ../shared/data it makes the estimate flat: docs/estimation.md);
     start_moves: Metropolis-Hastings steps per temperature of that start (>= 1)."""
 
     learn: tuple = LEARNED
@@ -150,7 +152,7 @@ class CoadaptSettings:
     outlier_prob: float = 0.01
     outlier_rad: float = 1.0
     expected_learning: bool = True
-    start_trials: int = 2
+    start_trials: int = 0
     start_moves: int = 2
 
     def __post_init__(self):

@@ -115,5 +115,5 @@ def test_bad_start_settings_raise():
     with pytest.raises(EstimatorError, match="start_trials"):
         CoadaptSettings(start_trials=1.5)
     with pytest.raises(EstimatorError, match="expected_learning"):
-        CoadaptSettings(expected_learning=False)
-    assert CoadaptSettings(expected_learning=False, start_trials=0).start_trials == 0
+        CoadaptSettings(expected_learning=False, start_trials=1)
+    assert CoadaptSettings(expected_learning=False).start_trials == 0  # off by default
