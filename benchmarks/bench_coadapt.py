@@ -55,16 +55,17 @@ def main():
         print(f"{name}: {best:.0f} samples/s ({best / 100:.0f} x real time), best of {args.repeats}")
     co = CoadaptSettings(start_trials=args.start_trials)
     f = CoadaptiveFilter(*common, population_prior(POPULATION), settings, co, seed=1)
-    spent = played = 0.0
+    done = played = 0.0  # when the filter is done with the trials so far / when they ended (s)
     for k in range(min(co.start_trials, len(trials))):
         t0 = time.perf_counter()
         est = f.update(k, *trials[k])
         took, lasted = time.perf_counter() - t0, len(trials[k][0]) / 100
-        spent, played = spent + took, played + lasted
+        played += lasted
+        done = max(done, played) + took  # a trial is filtered once it has ended
         print(f"tempered start, trial {k + 1}: {took:.1f} s for a trial of {lasted:.1f} s "
               f"({est.resampled} temperatures, {co.start_moves} moves each)")
     if co.start_trials:
-        print(f"the start's estimate comes {spent - played:.0f} s after its last trial ends (the sequential "
+        print(f"the start's last estimate comes {done - played:.0f} s after its trial ends (the sequential "
               "kernel then catches up at the speed above)")
 
 
