@@ -1,5 +1,9 @@
 """The co-adapted filter's first trials, sampled by an SMC sampler with adaptive tempering.
 
+An option (``[estimator] coadapt_start_trials``, 0 by default): on simulated participants it
+makes the band far more honest, on the real participant of ../shared/data it makes the
+estimate flat (docs/estimation.md).
+
 Why: the first trial fixes the combinations of parameters and W_hat(0) that the command law sees
 so sharply that the sequential filter resamples 30 to 130 times within it. Each resampling at a
 tiny effective sample size puts the cloud at one Monte Carlo accident of a place along the
@@ -30,7 +34,7 @@ After the start the cloud has equal weights and the sequential filter continues 
 Cost: per temperature ``start_moves`` passes of N proposals over the start trials so far (the
 stage's trial once up to the stage's end and, while tempering, once up to its start), so the
 k-th start trial costs about k + 1.5 times its temperatures times start_moves trials of
-filtering: 20 to 70 s at N = 2000 for a recorded first trial (``benchmarks/bench_coadapt.py``).
+filtering: 12 to 55 s per start trial at N = 2000 in the benchmarks (``benchmarks/bench_coadapt.py``).
 The session's estimator thread does it; the GUI and the game go on, and the estimates of the
 first trials come late. Pure numerics like the rest of :mod:`core.filter`.
 """
