@@ -281,6 +281,15 @@ def slow_filter(panel, seconds):
     estimator.update = slow_update
 
 
+def far_behind(panel, trials=30, behind=10) -> bool:
+    """At least ``trials`` trials done and the filter ``behind`` trials behind them: far
+    enough that its catch-up after an abort or quit outlasts the checks made while it runs
+    (on a loaded machine the game slows too, and a filter only a trial or two behind can
+    catch up before the panel's next frame)."""
+    runner = panel.prepared.runner
+    return len(runner.history) >= trials and runner.snapshot().estimates_behind >= behind
+
+
 def estimated(panel) -> int:
     """The trials the panel says the catching-up filter has estimated ("..., 3 of 25 trials
     estimated")."""
@@ -300,7 +309,7 @@ def estimates_stop_event(data):
 def test_abort_while_the_filter_lags_shows_its_progress_and_can_stop_waiting(qtbot, window, tmp_path):
     panel, out = start_from_gui(qtbot, window, tmp_path, LAGGING_FILTER, "lag", "P053")
     slow_filter(panel, 0.25)
-    qtbot.waitUntil(lambda: len(panel.prepared.runner.history) >= 30, timeout=60000)
+    qtbot.waitUntil(lambda: far_behind(panel), timeout=60000)
     answer_next_question(QMessageBox.Yes)
     qtbot.mouseClick(panel.abort_button, Qt.LeftButton)
     qtbot.waitUntil(lambda: "waiting for the skill filter to catch up" in panel.message.text(), timeout=30000)
@@ -325,7 +334,7 @@ def test_abort_while_the_filter_lags_shows_its_progress_and_can_stop_waiting(qtb
 def test_closing_while_the_filter_lags_keeps_the_window_until_the_file_is_closed(qtbot, window, tmp_path):
     panel, out = start_from_gui(qtbot, window, tmp_path, LAGGING_FILTER, "lagclose", "P054")
     slow_filter(panel, 0.25)
-    qtbot.waitUntil(lambda: len(panel.prepared.runner.history) >= 30, timeout=60000)
+    qtbot.waitUntil(lambda: far_behind(panel), timeout=60000)
     file_menu = window.menuBar().actions()[0].menu()
     quit_action = next(a for a in file_menu.actions() if a.text() == "&Quit")
     answer_next_question(QMessageBox.Yes)
