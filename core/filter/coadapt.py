@@ -237,10 +237,9 @@ class CoadaptiveFilter(ParticleFilter):
         #: the tempered start while it lasts (its first coadapt.start_trials trials), then None
         self._start = None
         if coadapt.start_trials:
-            self._start = TemperedStart(self, self._theta, w_hat0,
-                                        np.random.default_rng(np.random.SeedSequence([int(seed), 4])))
-        if self._start is not None and not self._start.moving.any():
-            self._start = None  # a prior that is one point: nothing to sample
+            rng = np.random.default_rng(np.random.SeedSequence([int(seed), 4]))
+            start = TemperedStart(self, self._theta, w_hat0, rng)
+            self._start = start if start.moving.any() else None  # a one-point prior: nothing to sample
         if self._start is not None:
             self._w_hat = np.ascontiguousarray(self._start.w_end)
             self._last = self._summarise(-1, self._w_hat, self._logw, (n, 0, 0, 0, np.inf))
@@ -259,13 +258,13 @@ class CoadaptiveFilter(ParticleFilter):
         if obs is None:
             return self._last
         x, z_obs, steps = obs
+        st, co = self.settings, self.coadapt
+        if self._start is not None and trial < co.start_trials:
+            return self._update_start(trial, x, z_obs, steps, target)
         with self._lock:
             w_hat = self._w_hat.copy()
             theta = self._theta.copy()
             logw = self._logw.copy()
-        st, co = self.settings, self.coadapt
-        if self._start is not None and trial < co.start_trials:
-            return self._update_start(trial, x, z_obs, steps, target)
         n_res, n_rec, n_miss, min_ess, n_out = coadapt_trial(
             self._p, self.W, self.D, st.sigma_rad, float(co.outlier_prob), float(co.outlier_rad), z_obs, x, steps,
             np.asarray(target, dtype=float), w_hat, theta, logw, np.uint64(trial_seed(self.seed, trial)),
@@ -285,7 +284,7 @@ class CoadaptiveFilter(ParticleFilter):
     def _update_start(self, trial, x, z_obs, steps, target) -> CoadaptEstimate:
         """A start trial: the tempered start's cloud, with equal weights (its resamplings are
         its temperatures, its smallest ESS N / 2)."""
-        theta, w_hat, temps, _, n_miss, n_out = self._start.add(trial, x, z_obs, steps, target)
+        theta, w_hat, temps, n_miss, n_out = self._start.add(trial, x, z_obs, steps, target)
         n = self.settings.n_particles
         logw = np.zeros(n)
         est = self._summarise(trial, w_hat, logw, (float(n), temps, 0, n_miss, n / 2), theta, n_out)

@@ -205,6 +205,17 @@ def gauge_mean(w_hat, pe, weights, mean):
 
 
 @njit(cache=True, nogil=True)
+def cloud_g(w_hat, pe, weights, mean8, g):
+    """The diagonal of G = W_bar^T W_bar (4, into ``g``) of the cloud: ``W_bar`` the weighted
+    mean of sqrt(eta_i) W_hat_i (:func:`gauge_mean`, into the scratch ``mean8``); 0 if no
+    particle is finite."""
+    gauge_mean(w_hat, pe, weights, mean8)
+    finite = np.all(np.isfinite(mean8))
+    for j in range(4):
+        g[j] = mean8[j] * mean8[j] + mean8[4 + j] * mean8[4 + j] if finite else 0.0
+
+
+@njit(cache=True, nogil=True)
 def natural_params(theta, fixed, pe):
     """Per-particle packed parameters ``pe`` (N x 8): exp(theta) for the six learnable ones,
     ``fixed[6:8]`` (a, dt) after them."""
@@ -365,10 +376,7 @@ def coadapt_trial(fixed, W, D, sigma_rad, outlier_prob, outlier_rad, z_obs, x_ob
         g_bar[:] = g_given
     else:
         normalized_weights(logw, weights)
-        gauge_mean(w_hat, pe, weights, mean8)
-        if np.all(np.isfinite(mean8)):
-            for j in range(4):
-                g_bar[j] = mean8[j] * mean8[j] + mean8[4 + j] * mean8[4 + j]
+        cloud_g(w_hat, pe, weights, mean8, g_bar)
     for k in range(T):
         sample = sample_seed(seed, k)
         seed_state(sample, state)  # the sample's own stream: re-seeding and resampling

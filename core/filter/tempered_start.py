@@ -43,8 +43,8 @@ from __future__ import annotations
 import numpy as np
 
 from core.errors import EstimatorError
-from core.filter.coadapt_kernels import N_THETA, coadapt_trial, gauge_mean, natural_params
-from core.filter.kernels import systematic_indices
+from core.filter.coadapt_kernels import N_THETA, cloud_g, coadapt_trial, natural_params
+from core.filter.kernels import ess_of, systematic_indices
 from core.filter.particle import scaled_rotations, trial_seed
 
 #: Acceptance rates the proposal's scale is steered between (Roberts, Gelman & Gilks 1997: about
@@ -64,12 +64,6 @@ def stages(n_samples: int) -> list[int]:
     while out[-1] // 2 >= FIRST_STAGE:
         out.append(out[-1] // 2)
     return out[::-1]
-
-
-def ess(logw: np.ndarray) -> float:
-    """Effective sample size of unnormalised log weights (-inf: weight 0)."""
-    w = np.exp(logw - np.max(logw))
-    return float(w.sum() ** 2 / np.sum(w * w))
 
 
 class TemperedStart:
@@ -173,18 +167,18 @@ class TemperedStart:
         n = len(self.theta)
         pe = np.empty((n, 8))
         natural_params(np.ascontiguousarray(self.theta), self.f._p, pe)
-        mean = np.empty(8)
-        gauge_mean(np.ascontiguousarray(self.w_end), pe, np.full(n, 1.0 / n), mean)
-        return np.ascontiguousarray(mean[:4] ** 2 + mean[4:] ** 2) if np.all(np.isfinite(mean)) else np.zeros(4)
+        g = np.zeros(4)
+        cloud_g(np.ascontiguousarray(self.w_end), pe, np.full(n, 1.0 / n), np.empty(8), g)
+        return g
 
     def add(self, trial: int, x, z_obs, steps, target):
         """Add start trial ``trial`` (its observations as the filter's kernel takes them) and
         sample the posterior of all start trials so far. Returns (log parameters N x 6, W_hat
-        after the trial N x 2 x 4, temperatures, mean acceptance rate, missing samples, outlier
-        samples); the cloud has equal weights."""
+        after the trial N x 2 x 4, temperatures, missing samples, outlier samples); the cloud
+        has equal weights."""
         self.trials.append((trial, x, z_obs, steps, np.asarray(target, dtype=float), self._g()))
         self.mark = 0
-        temps, accepted, counts = 0, [], (0, 0)
+        temps, counts = 0, (0, 0)
         for upto in stages(len(z_obs)):
             new, _, self.w_end, counts = self.loglik(self.theta, self.lat, upto)
             if not np.any(np.isfinite(new)):
@@ -196,21 +190,20 @@ class TemperedStart:
                 phi, temps = (1.0 if delta >= 1.0 - phi else phi + delta), temps + 1
                 new = new[self._resample(delta * (new - self.done))]
                 for _ in range(self.f.coadapt.start_moves):
-                    rate, new = self._move(phi, new, upto)
-                    accepted.append(rate)
+                    new = self._move(phi, new, upto)
             self.done, self.mark = new, upto
-        return self.theta.copy(), self.w_end.copy(), temps, float(np.mean(accepted)), *counts
+        return self.theta.copy(), self.w_end.copy(), temps, *counts
 
     def _next_step(self, ll: np.ndarray, most: float) -> float:
         """The largest temperature step up to ``most`` whose weights keep the effective sample
         size at N / 2 (bisection on the step)."""
         n = len(ll)
-        if ess(most * ll) >= n / 2:
+        if ess_of(most * ll) >= n / 2:
             return most
         lo, hi = 0.0, most
         for _ in range(50):
             mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if ess(mid * ll) >= n / 2 else (lo, mid)
+            lo, hi = (mid, hi) if ess_of(mid * ll) >= n / 2 else (lo, mid)
         return max(lo, 1e-12)
 
     def _resample(self, logw: np.ndarray) -> np.ndarray:
@@ -226,8 +219,8 @@ class TemperedStart:
     def _move(self, phi: float, new: np.ndarray, upto: int):
         """One Metropolis-Hastings step of every particle, targeting the prior times the
         likelihood of the data before this stage (``self.done``) times that of the stage's
-        samples (``new - done``) to the power ``phi``. Returns the acceptance rate and the
-        particles' likelihood up to ``upto``."""
+        samples (``new - done``) to the power ``phi``; the proposal's scale follows the
+        acceptance rate. Returns the particles' likelihood up to ``upto``."""
         n = len(self.theta)
         state = np.concatenate([self.theta, self.lat], axis=1)
         cols = np.flatnonzero(self.moving)
@@ -253,4 +246,4 @@ class TemperedStart:
             self.step *= 0.7
         elif rate > ACCEPT_HIGH:
             self.step /= 0.7
-        return rate, new
+        return new
