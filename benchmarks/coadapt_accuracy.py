@@ -15,8 +15,7 @@ Both filters run at N = 4000 by default, the particle count docs/estimation.md a
 share one preset's seeds.
 
     python benchmarks/coadapt_accuracy.py [--presets default,kamboj2024-s01,...] [--seeds 5]
-        [--first-seed 1] [--trials 480] [--particles 4000] [--learn gamma,eta,k_P]
-        [--discount 0.9] [--start-trials 0] [--prior-shrink 0.2] [--prior-widen 1] [--prior-gauge-sd 0]
+        [--first-seed 1] [--trials 480] [--particles 4000] [tuning and prior options, --help]
         [--csv coadapt_accuracy.csv]
     python benchmarks/coadapt_accuracy.py --table a.csv,b.csv
 """
@@ -116,6 +115,32 @@ def print_table(rows):
               f"{float(r[0]['gamma_true']):.4f} | {mean('gamma_240'):.4f} | {ok}/{len(r)} | {held}/{len(r)} |")
 
 
+def add_coadapt_arguments(ap, learn=None):
+    """The co-adapted filter's tuning options, shared by the co-adaptation benchmarks
+    (:func:`settings_from`), with the parameter prior's (:func:`add_prior_arguments`)."""
+    co, st = CoadaptSettings(), FilterSettings()
+    ap.add_argument("--learn", default=",".join(learn or co.learn), help=f"parameters learned, of {','.join(PARAM_NAMES)}")
+    ap.add_argument("--discount", type=float, default=co.discount)
+    ap.add_argument("--spread-floor", type=float, default=co.spread_floor)
+    ap.add_argument("--gauge-floor", type=float, default=co.gauge_floor)
+    ap.add_argument("--outlier-prob", type=float, default=co.outlier_prob)
+    ap.add_argument("--outlier-rad", type=float, default=co.outlier_rad)
+    ap.add_argument("--start-trials", type=int, default=co.start_trials, help="trials of the tempered start (0: none)")
+    ap.add_argument("--trial-drift", type=float, default=st.trial_drift,
+                    help="SD of the random step of every W_hat entry per trial (both filters)")
+    add_prior_arguments(ap)
+
+
+def settings_from(args, **filter_settings):
+    """(FilterSettings, CoadaptSettings) of the options of :func:`add_coadapt_arguments`;
+    filter_settings: further FilterSettings fields (n_particles from ``--particles``)."""
+    settings = FilterSettings(n_particles=args.particles, trial_drift=args.trial_drift, **filter_settings)
+    co = CoadaptSettings(learn=tuple(args.learn.split(",")), discount=args.discount, spread_floor=args.spread_floor,
+                         gauge_floor=args.gauge_floor, outlier_prob=args.outlier_prob, outlier_rad=args.outlier_rad,
+                         start_trials=args.start_trials)
+    return settings, co
+
+
 def add_prior_arguments(ap):
     """The parameter prior's options, shared by the co-adaptation benchmarks (:func:`prior_from`)."""
     ap.add_argument("--prior-shrink", type=float, default=PRIOR_SHRINK,
@@ -170,14 +195,7 @@ def main():
     ap.add_argument("--first-seed", type=int, default=1)
     ap.add_argument("--trials", type=int, default=480)
     ap.add_argument("--particles", type=int, default=4000)
-    ap.add_argument("--learn", default=",".join(CoadaptSettings().learn),
-                    help=f"parameters learned, of {','.join(PARAM_NAMES)}")
-    ap.add_argument("--discount", type=float, default=CoadaptSettings().discount)
-    ap.add_argument("--spread-floor", type=float, default=CoadaptSettings().spread_floor)
-    ap.add_argument("--gauge-floor", type=float, default=CoadaptSettings().gauge_floor)
-    ap.add_argument("--start-trials", type=int, default=CoadaptSettings().start_trials,
-                    help="trials of the tempered start (0: none)")
-    add_prior_arguments(ap)
+    add_coadapt_arguments(ap)
     ap.add_argument("--csv", default="coadapt_accuracy.csv", help="per-session rows (current folder)")
     ap.add_argument("--table", help="only print the table of these CSVs (comma-separated), "
                     "e.g. of two processes that shared the presets")
@@ -188,10 +206,7 @@ def main():
 
     pooled = mean_model(list(POPULATION))
     prior = prior_from(args)
-    settings = FilterSettings(n_particles=args.particles)
-    co_settings = CoadaptSettings(learn=tuple(args.learn.split(",")), discount=args.discount,
-                                  spread_floor=args.spread_floor, gauge_floor=args.gauge_floor,
-                                  start_trials=args.start_trials)
+    settings, co_settings = settings_from(args)
     rows = keep_rows(args.csv, (session_row(name, seed, args.trials, pooled, prior, settings, co_settings)
                                 for name in args.presets.split(",")
                                 for seed in range(args.first_seed, args.first_seed + args.seeds)))

@@ -6,7 +6,7 @@ its prior describes, and six published fits are the tails of a six-dimensional l
 as its centre. This benchmark separates the two causes of a miss. It draws ``--participants``
 virtual participants from exactly the priors the filter starts from: the six HML parameters from
 the population prior (:func:`sessions.estimation.population_prior`, the defaults of
-docs/estimation.md, or the options of :func:`coadapt_accuracy.add_prior_arguments`), and the
+docs/estimation.md, or the options of :func:`coadapt_accuracy.add_coadapt_arguments`), and the
 start ``W_hat(0) = s R(theta) W`` from the "rotation" prior (theta uniform in degrees, s uniform
 in [0, ``prior_scale_max``]; without that prior's N(0, prior_std^2) offsets per entry, 0.02 by
 default, which a preset's misaligned start cannot express). Each is written as a preset TOML in a temporary folder, simulated
@@ -20,7 +20,7 @@ gamma's 90 % band at trial 240 holds the true gamma; then the mean coverage, the
 first and second half of the trials, and the fraction of gamma bands that hold.
 
     python benchmarks/coadapt_calibration.py [--participants 20] [--first 1] [--trials 480]
-        [--particles 4000] [--outlier-prob 0.01] [--start-trials 0] [--prior-shrink 0.2]
+        [--particles 4000] [tuning and prior options, --help]
         [--csv coadapt_calibration.csv]
     python benchmarks/coadapt_calibration.py --table a.csv,b.csv
 """
@@ -32,11 +32,10 @@ from pathlib import Path
 
 import numpy as np
 
-from core.filter import FilterSettings
-from core.filter.coadapt import PARAM_NAMES, CoadaptSettings, CoadaptiveFilter
+from core.filter.coadapt import PARAM_NAMES, CoadaptiveFilter
 from sessions.config import POPULATION
 
-from coadapt_accuracy import add_prior_arguments, keep_rows, prior_from, read_rows, record, run_filter  # noqa: E402
+from coadapt_accuracy import add_coadapt_arguments, keep_rows, prior_from, settings_from, read_rows, record, run_filter  # noqa: E402
 from filter_accuracy import mean_model, score  # noqa: E402  (benchmarks/ is on sys.path)
 
 PRESET = """[preset]
@@ -116,10 +115,7 @@ def main():
     ap.add_argument("--first", type=int, default=1, help="index of the first participant drawn")
     ap.add_argument("--trials", type=int, default=480)
     ap.add_argument("--particles", type=int, default=4000)
-    ap.add_argument("--outlier-prob", type=float, default=CoadaptSettings().outlier_prob)
-    ap.add_argument("--start-trials", type=int, default=CoadaptSettings().start_trials,
-                    help="trials of the tempered start (0: none)")
-    add_prior_arguments(ap)
+    add_coadapt_arguments(ap)
     ap.add_argument("--csv", default="coadapt_calibration.csv", help="per-participant rows (current folder)")
     ap.add_argument("--table", help="only print the summary of these CSVs (comma-separated)")
     args = ap.parse_args()
@@ -128,8 +124,7 @@ def main():
         return
 
     pooled, prior = mean_model(list(POPULATION)), prior_from(args)
-    settings = FilterSettings(n_particles=args.particles)
-    co_settings = CoadaptSettings(outlier_prob=args.outlier_prob, start_trials=args.start_trials)
+    settings, co_settings = settings_from(args)
     with tempfile.TemporaryDirectory() as folder:
         rows = keep_rows(args.csv, (participant_row(index, folder, pooled, prior, settings, co_settings, args.trials)
                                     for index in range(args.first, args.first + args.participants)))

@@ -27,11 +27,11 @@ import dataclasses
 import numpy as np
 
 from core.filter import FilterSettings
-from core.filter.coadapt import PARAM_NAMES, CoadaptSettings, CoadaptiveFilter
+from core.filter.coadapt import PARAM_NAMES, CoadaptiveFilter
 from sessions.config import POPULATION
 from sessions.resources import load_preset
 
-from coadapt_accuracy import add_prior_arguments, prior_from, record  # noqa: E402  (benchmarks/ is on sys.path)
+from coadapt_accuracy import add_coadapt_arguments, prior_from, record, settings_from  # noqa: E402  (benchmarks/ is on sys.path)
 from filter_accuracy import mean_model, score  # noqa: E402
 
 SHOWN = (0, 1, 2, 5, 10, 20, 40, 80, 160, 240, 320, 400, 479)  #: trials printed (0-based)
@@ -44,21 +44,14 @@ def main():
     ap.add_argument("--filter-seed", type=int, default=1)
     ap.add_argument("--trials", type=int, default=480)
     ap.add_argument("--particles", type=int, default=1000)
-    ap.add_argument("--learn", default=",".join(PARAM_NAMES), help=f"of {','.join(PARAM_NAMES)}")
     ap.add_argument("--others", choices=("truth", "mean"), default="mean",
                     help="the parameters not learned: the participant's own or the population mean")
     ap.add_argument("--centre", choices=("population", "truth"), default="population",
                     help="centre of the parameter prior (its spread is the population's)")
-    ap.add_argument("--discount", type=float, default=CoadaptSettings().discount)
-    ap.add_argument("--spread-floor", type=float, default=CoadaptSettings().spread_floor)
-    ap.add_argument("--gauge-floor", type=float, default=CoadaptSettings().gauge_floor)
-    ap.add_argument("--outlier-prob", type=float, default=CoadaptSettings().outlier_prob)
-    ap.add_argument("--outlier-rad", type=float, default=CoadaptSettings().outlier_rad)
     ap.add_argument("--noisy-learning", action="store_true", help="expected_learning = False")
-    ap.add_argument("--trial-drift", type=float, default=FilterSettings().trial_drift)
     ap.add_argument("--resample-below", type=float, default=FilterSettings().resample_below,
                     help="resample when the ESS falls below this fraction of N")
-    add_prior_arguments(ap)
+    add_coadapt_arguments(ap, learn=PARAM_NAMES)
     ap.add_argument("--quiet", action="store_true", help="print only the RMSE and coverage")
     args = ap.parse_args()
 
@@ -68,14 +61,10 @@ def main():
     if args.centre == "truth":
         prior = dataclasses.replace(prior, log_mean=tuple(np.log(true.as_array()[:len(PARAM_NAMES)])))
     mapping, trials, truth = record(args.preset, args.seed, args.trials)
+    settings, co = settings_from(args, resample_below=args.resample_below)
     base = true if args.others == "truth" else pooled.params
     f = CoadaptiveFilter(base, pooled.w_hat0(mapping.W), mapping.phi, mapping.W, mapping.C, prior,
-                         FilterSettings(n_particles=args.particles, trial_drift=args.trial_drift,
-                                        resample_below=args.resample_below),
-                         CoadaptSettings(learn=tuple(args.learn.split(",")), discount=args.discount,
-                                         spread_floor=args.spread_floor, gauge_floor=args.gauge_floor,
-                                         outlier_prob=args.outlier_prob, outlier_rad=args.outlier_rad,
-                                         expected_learning=not args.noisy_learning),
+                         settings, dataclasses.replace(co, expected_learning=not args.noisy_learning),
                          seed=args.filter_seed)
     print("true     " + " ".join(f"{n} {v:.3g}" for n, v in zip(PARAM_NAMES, true.as_array())))
     rows = []

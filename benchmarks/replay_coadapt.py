@@ -11,9 +11,7 @@ estimate should follow. Acceptance: the block means of the co-adapted FME estima
 from block to block, and their Spearman correlation with the block means of RE is >= 0.8.
 
     python benchmarks/replay_coadapt.py [--data ../shared/data/kamboj2024_subject01.mat]
-        [--particles 4000] [--sigma-rad 0.01] [--learn gamma,eta,k_P] [--start-trials 0] [--prior-shrink 0.2]
-        [--prior-widen 1] [--prior-gauge-sd 0]
-        [--out replay_coadapt.png]
+        [--particles 4000] [--sigma-rad 0.01] [tuning and prior options, --help] [--out replay_coadapt.png]
 """
 from __future__ import annotations
 
@@ -23,13 +21,13 @@ import time
 import numpy as np
 from scipy import stats
 
-from core.filter import FilterSettings, ParticleFilter
-from core.filter.coadapt import PARAM_NAMES, CoadaptSettings, CoadaptiveFilter
+from core.filter import ParticleFilter
+from core.filter.coadapt import PARAM_NAMES, CoadaptiveFilter
 from core.game import reach_error
 from sessions.config import POPULATION
 from sessions.resources import load_preset
 
-from coadapt_accuracy import add_prior_arguments, prior_from  # noqa: E402  (benchmarks/ is on sys.path)
+from coadapt_accuracy import add_coadapt_arguments, prior_from, settings_from  # noqa: E402  (benchmarks/ is on sys.path)
 from filter_accuracy import mean_model  # noqa: E402
 from replay_real_data import ROOT, load  # noqa: E402
 
@@ -43,14 +41,8 @@ def main():
     ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "kamboj2024_subject01.mat"))
     ap.add_argument("--particles", type=int, default=4000)
     ap.add_argument("--sigma-rad", type=float, default=0.01)
-    ap.add_argument("--learn", default=",".join(CoadaptSettings().learn))
-    ap.add_argument("--discount", type=float, default=CoadaptSettings().discount)
-    ap.add_argument("--spread-floor", type=float, default=CoadaptSettings().spread_floor)
-    ap.add_argument("--gauge-floor", type=float, default=CoadaptSettings().gauge_floor)
-    ap.add_argument("--start-trials", type=int, default=CoadaptSettings().start_trials,
-                    help="trials of the tempered start (0: none)")
     ap.add_argument("--prior", default="preset", help='W_hat(0) prior of both filters: "preset" or "rotation"')
-    add_prior_arguments(ap)
+    add_coadapt_arguments(ap)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--out", default="replay_coadapt.png", help="figure (default: in the current folder)")
     args = ap.parse_args()
@@ -59,10 +51,7 @@ def main():
     W = C @ np.linalg.pinv(phi)
     own = load_preset("kamboj2024-s01")
     pooled = mean_model(list(POPULATION))
-    settings = FilterSettings(n_particles=args.particles, sigma_rad=args.sigma_rad, prior=args.prior)
-    co_settings = CoadaptSettings(learn=tuple(args.learn.split(",")), discount=args.discount,
-                                  spread_floor=args.spread_floor, gauge_floor=args.gauge_floor,
-                                  start_trials=args.start_trials)
+    settings, co_settings = settings_from(args, sigma_rad=args.sigma_rad, prior=args.prior)
     prior = prior_from(args)
     filters = {
         "fixed (own fit s01)": ParticleFilter(own.params, own.w_hat0(W), phi, W, C, settings, seed=args.seed),
