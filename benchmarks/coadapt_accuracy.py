@@ -127,7 +127,8 @@ def add_coadapt_arguments(ap, learn=None):
     ap.add_argument("--outlier-rad", type=float, default=co.outlier_rad)
     ap.add_argument("--start-trials", type=int, default=co.start_trials, help="trials of the tempered start (0: none)")
     ap.add_argument("--trial-drift", type=float, default=st.trial_drift,
-                    help="SD of the random step of every W_hat entry per trial (both filters)")
+                    help="SD of the random step of every W_hat entry per trial, the fixed filter's")
+    ap.add_argument("--coadapt-drift", type=float, default=co.trial_drift, help="the same, the co-adapted filter's")
     add_prior_arguments(ap)
 
 
@@ -137,7 +138,7 @@ def settings_from(args, **filter_settings):
     settings = FilterSettings(n_particles=args.particles, trial_drift=args.trial_drift, **filter_settings)
     co = CoadaptSettings(learn=tuple(args.learn.split(",")), discount=args.discount, spread_floor=args.spread_floor,
                          gauge_floor=args.gauge_floor, outlier_prob=args.outlier_prob, outlier_rad=args.outlier_rad,
-                         start_trials=args.start_trials)
+                         start_trials=args.start_trials, trial_drift=args.coadapt_drift)
     return settings, co
 
 

@@ -58,6 +58,7 @@ BOUNDS = {
     "estimator.outlier_rad": (float, 0.0, 10.0, True),
     "estimator.coadapt_start_trials": (int, 0, 100, False),
     "estimator.coadapt_start_moves": (int, 1, 100, False),
+    "estimator.coadapt_trial_drift": (float, 0.0, 1.0, False),
 }
 
 
@@ -107,7 +108,8 @@ POPULATION = tuple(f"kamboj2024-s0{i}" for i in range(1, 7))
 COADAPT_FIELDS = {"coadapt_params": "learn", "coadapt_discount": "discount",
                   "coadapt_spread_floor": "spread_floor", "coadapt_gauge_floor": "gauge_floor",
                   "outlier_prob": "outlier_prob", "outlier_rad": "outlier_rad",
-                  "coadapt_start_trials": "start_trials", "coadapt_start_moves": "start_moves"}
+                  "coadapt_start_trials": "start_trials", "coadapt_start_moves": "start_moves",
+                  "coadapt_trial_drift": "trial_drift"}
 
 
 def _estimator_schema() -> tuple[dict, dict]:

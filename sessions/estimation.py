@@ -27,6 +27,7 @@ Keys of ``[estimator]`` (defaults in resources/default_config.toml; docs/estimat
 | outlier_rad | SD of the outlier component's extra noise per joint, rad |
 | coadapt_start_trials | first trials sampled by the tempered start (SMC sampler with MH moves; 0: none) |
 | coadapt_start_moves | Metropolis-Hastings steps per temperature of that start |
+| coadapt_trial_drift | the co-adapted filter's trial_drift (trial_drift stays the fixed filter's) |
 """
 from __future__ import annotations
 

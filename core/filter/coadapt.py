@@ -143,7 +143,11 @@ class CoadaptSettings:
     (:mod:`core.filter.tempered_start`; 0, the default: the sequential filter from the first
     sample; on simulated participants 2 makes the band far better, on the real participant
     of ../shared/data it makes the estimate flat: docs/estimation.md);
-    start_moves: Metropolis-Hastings steps per temperature of that start (>= 1)."""
+    start_moves: Metropolis-Hastings steps per temperature of that start (>= 1);
+    trial_drift: SD of the random step of every W_hat entry at a trial's start (>= 0), in
+    place of FilterSettings.trial_drift, which stays the fixed filter's: with the parameters
+    learned and the learning expected, a third of the fixed filter's drift (0.003) is what keeps
+    the cloud's FME from a floor the drift sets (docs/estimation.md, "The trial drift")."""
 
     learn: tuple = LEARNED
     discount: float = 0.9
@@ -154,6 +158,7 @@ class CoadaptSettings:
     expected_learning: bool = True
     start_trials: int = 0
     start_moves: int = 2
+    trial_drift: float = 0.001
 
     def __post_init__(self):
         unknown = [p for p in self.learn if p not in PARAM_NAMES]
@@ -170,6 +175,8 @@ class CoadaptSettings:
             raise EstimatorError(f"outlier_prob must be a number in [0, 0.5], got {self.outlier_prob!r}")
         if not (np.isfinite(self.outlier_rad) and self.outlier_rad > 0):
             raise EstimatorError(f"outlier_rad must be a finite number > 0 (rad), got {self.outlier_rad!r}")
+        if not (np.isfinite(self.trial_drift) and self.trial_drift >= 0):
+            raise EstimatorError(f"trial_drift must be a finite number >= 0, got {self.trial_drift!r}")
         for key, least in (("start_trials", 0), ("start_moves", 1)):
             value = getattr(self, key)
             if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= least):
@@ -268,7 +275,7 @@ class CoadaptiveFilter(ParticleFilter):
         n_res, n_rec, n_miss, min_ess, n_out = coadapt_trial(
             self._p, self.W, self.D, st.sigma_rad, float(co.outlier_prob), float(co.outlier_rad), z_obs, x, steps,
             np.asarray(target, dtype=float), w_hat, theta, logw, np.uint64(trial_seed(self.seed, trial)),
-            st.trial_drift, st.resample_below * st.n_particles, st.roughening, st.roughening_floor,
+            co.trial_drift, st.resample_below * st.n_particles, st.roughening, st.roughening_floor,
             co.shrink, co.floors(), co.gauge_spread, st.reseed_std, self.w_hat0.reshape(8),
             co.expected_learning, True, np.full(4, np.nan), np.zeros(1))
         est = self._summarise(trial, w_hat, logw, (ess_of(logw), n_res, n_rec, n_miss, min_ess),

@@ -51,7 +51,8 @@ class FilterSettings:
     prior_scale_max: largest scale s of the "rotation" prior (dimensionless);
     prior_std: SD of the initial cloud around those W_hat(0) per entry (synergy-weight units);
     trial_drift: SD of the random step every W_hat entry takes at the start of a trial
-    (synergy-weight units per trial; artificial dynamics for what the model does not explain);
+    (synergy-weight units per trial; artificial dynamics for what the model does not explain;
+    the fixed filter's, the co-adapted filter has its own, CoadaptSettings.trial_drift);
     resample_below: resample when ESS < resample_below * N (0..1); roughening: jitter after
     resampling as a fraction of each W_hat entry's weighted SD (dimensionless); roughening_floor:
     smallest SD the jitter is scaled from (synergy-weight units), so the cloud never collapses;

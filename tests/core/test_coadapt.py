@@ -167,6 +167,25 @@ def test_a_resampling_moves_w_hat_along_the_gauge_with_eta():
     np.testing.assert_allclose(pe[:, eta], np.exp(theta[:, eta]), rtol=1e-15)
 
 
+@pytest.mark.parametrize("fixed_drift, own_drift", [(0.0, 0.01), (0.05, 0.002), (0.05, 0.0)])
+def test_the_trial_drift_is_the_coadapt_settings_own(session, fixed_drift, own_drift):
+    """A cloud without spread at the model's parameters over a two-sample trial at rest: W_hat
+    then spreads by CoadaptSettings.trial_drift per entry (one step of the model moves it by
+    far less), whatever FilterSettings.trial_drift (the fixed filter's) says."""
+    phi, W, C, _, _ = session
+    own = ParamPrior(tuple(np.log(PARAMS.as_array()[:6])), (0.0,) * 6)
+    settings = FilterSettings(n_particles=4000, prior="preset", prior_std=0.0, trial_drift=fixed_drift)
+    f = CoadaptiveFilter(PARAMS, W_HAT0, phi, W, C, own, settings,
+                         CoadaptSettings(spread_floor=0.0, trial_drift=own_drift), seed=2)
+    q = np.tile(0.1 * np.ones(C.shape[1]), (2, 1))
+    x = q @ C.T
+    est = f.update(0, np.array([0.0, 0.01]), q, x, x[0].copy())
+    assert est.resampled == 0
+    w_hat, _, weights = f.params_cloud()
+    sd = np.sqrt(np.einsum("p,prj->rj", weights, (w_hat - est.w_hat_mean) ** 2))
+    np.testing.assert_allclose(sd, own_drift, rtol=0.06, atol=1e-9)
+
+
 def test_expected_learning_is_the_mean_of_the_noisy_learning(session):
     """A participant at rest on the target learns only from the noise of d. The co-adapted
     filter (expected learning, a cloud without spread) moves W_hat as the mean of 20,000
@@ -175,7 +194,7 @@ def test_expected_learning_is_the_mean_of_the_noisy_learning(session):
     p = dataclasses.replace(PARAMS, sigma_q=0.6)
     own = ParamPrior(tuple(np.log(p.as_array()[:6])), (0.0,) * 6)
     still = FilterSettings(n_particles=50, prior="preset", prior_std=0.0, trial_drift=0.0)
-    f = CoadaptiveFilter(p, W_HAT0, phi, W, C, own, still, CoadaptSettings(spread_floor=0.0), seed=1)
+    f = CoadaptiveFilter(p, W_HAT0, phi, W, C, own, still, CoadaptSettings(spread_floor=0.0, trial_drift=0.0), seed=1)
     T = 200
     q = np.tile(0.1 * np.ones(C.shape[1]), (T, 1))
     x = q @ C.T
@@ -221,7 +240,7 @@ def test_without_spread_and_with_a_gaussian_likelihood_it_is_the_fixed_filter(se
     own = ParamPrior(tuple(np.log(PARAMS.as_array()[:6])), (0.0,) * 6)
     co = CoadaptiveFilter(PARAMS, W_HAT0, phi, W, C, own, FilterSettings(n_particles=200),
                           CoadaptSettings(spread_floor=0.0, outlier_prob=0.0, expected_learning=False,
-                                          start_trials=0),
+                                          start_trials=0, trial_drift=FilterSettings().trial_drift),
                           seed=3)
     fixed = ParticleFilter(PARAMS, W_HAT0, phi, W, C, FilterSettings(n_particles=200), seed=3)
     resampled = 0
@@ -376,6 +395,8 @@ def test_parameters_not_learned_stay_at_the_models_values_and_bad_settings_raise
         CoadaptSettings(outlier_prob=0.7)
     with pytest.raises(EstimatorError, match="outlier_rad"):
         CoadaptSettings(outlier_rad=0.0)
+    with pytest.raises(EstimatorError, match="trial_drift"):
+        CoadaptSettings(trial_drift=-0.001)
     f, _ = run(session, "fixed", trials=1)
     co, _ = run(session, trials=1)
     with pytest.raises(EstimatorError, match="coadapt = false"):
