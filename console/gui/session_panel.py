@@ -463,17 +463,16 @@ class SessionPanel(QWidget):
 
     def poll(self) -> None:
         """Draw the runner's latest state (called at about 60 Hz while the session runs)."""
+        alive = self.running  # before the snapshot: a session ending after it is still running in it
         snap = self.prepared.runner.snapshot()
         if snap.phase == "familiarization" and self._fam_t0 is None:
             self._fam_t0 = time.monotonic()
         if self.final_status is None:
             if snap.status == "finishing":
                 self._behind_at_end = max(self._behind_at_end, snap.estimates_behind)
-            if not self._show_game(snap) and snap.phase == "training":
+            if not self._show_game(snap, alive) and snap.phase == "training":
                 self._look_again.start()
             self.plots.frame()
-            self._set_buttons(started=True, running=self.running, paused=snap.paused, phase=snap.phase,
-                              block=snap.block, finishing=snap.status == "finishing")
         self.progress.setText(f"block {min(snap.block, self.prepared.config['protocol.blocks'])} of "
                               f"{self.prepared.config['protocol.blocks']}, {snap.trial} of "
                               f"{snap.trials_total} trials done")
@@ -481,9 +480,12 @@ class SessionPanel(QWidget):
         if self._polls % STATUS_EVERY == 1 or self.final_status is not None:
             self._update_status()
 
-    def _show_game(self, snap) -> bool:
-        """Hand the game views the state of ``snap`` (they paint it if it changed); True if
-        it changed."""
+    def _show_game(self, snap, alive: bool) -> bool:
+        """Hand the game views the state of ``snap`` (they paint it if it changed), and set the
+        buttons from the same snapshot, so that a text and the buttons it names never disagree
+        (``alive``: the session thread ran when the snapshot was taken); True if it changed."""
+        self._set_buttons(started=True, running=alive, paused=snap.paused, phase=snap.phase,
+                          block=snap.block, finishing=snap.status == "finishing")
         fam_left = None
         if self._fam_t0 is not None:
             fam_left = self.prepared.config["protocol.familiarization_s"] - (time.monotonic() - self._fam_t0)
@@ -498,7 +500,8 @@ class SessionPanel(QWidget):
         """The poll found no new sample: look again, and again until the next poll is due."""
         if self.final_status is not None or not self.timer.isActive():
             return
-        if not self._show_game(self.prepared.runner.snapshot()) \
+        alive = self.running
+        if not self._show_game(self.prepared.runner.snapshot(), alive) \
                 and self.timer.remainingTime() > LOOK_AGAIN_MS:
             self._look_again.start()
 
