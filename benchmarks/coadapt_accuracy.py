@@ -115,11 +115,11 @@ def print_table(rows):
               f"{float(r[0]['gamma_true']):.4f} | {mean('gamma_240'):.4f} | {ok}/{len(r)} | {held}/{len(r)} |")
 
 
-def add_coadapt_arguments(ap, learn=None):
+def add_coadapt_arguments(ap):
     """The co-adapted filter's tuning options, shared by the co-adaptation benchmarks
     (:func:`settings_from`), with the parameter prior's (:func:`add_prior_arguments`)."""
     co, st = CoadaptSettings(), FilterSettings()
-    ap.add_argument("--learn", default=",".join(learn or co.learn), help=f"parameters learned, of {','.join(PARAM_NAMES)}")
+    ap.add_argument("--learn", default=",".join(co.learn), help=f"parameters learned, of {','.join(PARAM_NAMES)}")
     ap.add_argument("--discount", type=float, default=co.discount)
     ap.add_argument("--spread-floor", type=float, default=co.spread_floor)
     ap.add_argument("--gauge-floor", type=float, default=co.gauge_floor)

@@ -35,7 +35,8 @@ import numpy as np
 from core.filter.coadapt import PARAM_NAMES, CoadaptiveFilter
 from sessions.config import POPULATION
 
-from coadapt_accuracy import add_coadapt_arguments, keep_rows, prior_from, settings_from, read_rows, record, run_filter  # noqa: E402
+from coadapt_accuracy import (add_coadapt_arguments, keep_rows, prior_from, read_rows, record,  # noqa: E402
+                              run_filter, settings_from)
 from filter_accuracy import mean_model, score  # noqa: E402  (benchmarks/ is on sys.path)
 
 PRESET = """[preset]

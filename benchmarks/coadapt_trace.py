@@ -51,7 +51,7 @@ def main():
     ap.add_argument("--noisy-learning", action="store_true", help="expected_learning = False")
     ap.add_argument("--resample-below", type=float, default=FilterSettings().resample_below,
                     help="resample when the ESS falls below this fraction of N")
-    add_coadapt_arguments(ap, learn=PARAM_NAMES)
+    add_coadapt_arguments(ap)
     ap.add_argument("--quiet", action="store_true", help="print only the RMSE and coverage")
     args = ap.parse_args()
 

@@ -500,7 +500,7 @@ class SessionPanel(QWidget):
         """The poll found no new sample: look again, and again until the next poll is due."""
         if self.final_status is not None or not self.timer.isActive():
             return
-        alive = self.running
+        alive = self.running  # before the snapshot, as in poll
         if not self._show_game(self.prepared.runner.snapshot(), alive) \
                 and self.timer.remainingTime() > LOOK_AGAIN_MS:
             self._look_again.start()

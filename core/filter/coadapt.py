@@ -145,9 +145,9 @@ class CoadaptSettings:
     of ../shared/data it makes the estimate flat: docs/estimation.md);
     start_moves: Metropolis-Hastings steps per temperature of that start (>= 1);
     trial_drift: SD of the random step of every W_hat entry at a trial's start (>= 0), in
-    place of FilterSettings.trial_drift, which stays the fixed filter's: with the parameters
-    learned and the learning expected, a third of the fixed filter's drift (0.003) is what keeps
-    the cloud's FME from a floor the drift sets (docs/estimation.md, "The trial drift")."""
+    place of FilterSettings.trial_drift, which stays the fixed filter's (0.003): the spread the
+    drift leaves sets a floor under the cloud's FME, and a third of it lets the estimate follow
+    the real participant's learning (docs/estimation.md, "The trial drift sets a floor")."""
 
     learn: tuple = LEARNED
     discount: float = 0.9
