@@ -54,14 +54,23 @@ class Recorder(Estimator):
 
 def record(model: str, seed: int, trials: int):
     """(mapping, [(t, q, x, target)], true FME per trial) of one simulated session."""
+    return record_with_w_hat(model, seed, trials)[:3]
+
+
+def record_with_w_hat(model: str, seed: int, trials: int):
+    """:func:`record` and the participant's true W_hat (2 x 4) after each trial."""
     config = resolve({"session.seed": seed, "session.model": model, "estimator.enabled": False,
                       "protocol.blocks": max(1, trials // 60), "protocol.trials_per_block": min(60, trials)})
     rec = Recorder()
-    truth = []
-    session = build_simulated(config, None, estimator=rec,
-                              subscribers=((TrialFinished, lambda e: truth.append(e.true_fme)),))
+    truth, w_hats = [], []
+
+    def on_trial(event):
+        truth.append(event.true_fme)
+        w_hats.append(np.array(event.true_w_hat))
+
+    session = build_simulated(config, None, estimator=rec, subscribers=((TrialFinished, on_trial),))
     session.runner.run()
-    return rec.mapping, rec.trials, np.array(truth)
+    return rec.mapping, rec.trials, np.array(truth), w_hats
 
 
 def run_filter(f, trials):

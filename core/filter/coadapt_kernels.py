@@ -7,9 +7,10 @@ differences:
 - every particle carries its own learning parameters ``theta[i]`` = log [gamma, eta, mu, k_P,
   sigma_u, sigma_q] (natural values in ``pe[i]``, packed as :meth:`core.model.HMLParams.as_array`),
   so its command law, learning rule and noise are its own;
-- the Kalman covariance of ``(z_j, s_j)`` is per particle (``pzz``, ``pzs``, ``pss``, N x 4): its
-  decay ``1 - dt (eta_i mu_i + D_j G_jj)`` and command noise ``sigma_u,i^2 dt D_j`` depend on the
-  particle's parameters, and the predictive densities of particles with different covariances
+- the Kalman covariance of ``(z_j, s_j, d_j)`` is per particle (``pc``, N x 4 x 6, entries
+  :data:`~core.filter.kernels.ZZ` ...): its decay ``1 - dt (eta_i mu_i + D_j G_jj)``, command
+  noise ``sigma_u,i^2 dt D_j`` and (with expected learning) perceptual noise
+  ``sigma_q,i^2 dt D_j`` depend on the particle's parameters, and the predictive densities of particles with different covariances
   are compared with their log determinants. ``G = W_bar^T W_bar`` with ``W_bar`` the cloud's mean
   of ``sqrt(eta_i) W_hat_i`` at the trial start (the fixed filter's ``eta G`` of its mean W_hat
   when eta has no spread), so that the diagonal approximation of the covariance (the
@@ -19,7 +20,7 @@ differences:
   component, ``(1 - eps) N(r; 0, S) + eps N(r; 0, S + sigma_out^2 D)`` for the innovation
   ``r = z_obs - z[i]`` with the particle's predictive covariance ``S``
   (:func:`outlier_mixture_logpdf`), and the Kalman update is the moment-matched mixture of the
-  two components' updates (:func:`mixture_kalman`), weighted by the probability ``rho`` that
+  two components' updates (:func:`mixture_gain`), weighted by the probability ``rho`` that
   the sample is an inlier. A glove spike falls to the outlier component: a bounded penalty shared
   by all particles, and almost no pull on their means. On clean samples ``rho`` is nearly 1 and
   the likelihood is the model's own Gaussian, so it does not bias the noise parameters (a
@@ -35,10 +36,10 @@ participant's:
   (``W_hat <- W_hat sqrt(eta_old / eta_new)``), the trial drift is a step of the same size in
   ``sqrt(eta) W_hat`` for every particle, and ``G`` is taken from the cloud's mean of
   ``sqrt(eta_i) W_hat_i`` with the decay ``1 - dt (eta_i mu_i + D_j G_jj)``;
-- expected learning (``expected``): each particle's d runs without its perceptual noise, and
-  W_hat learns from ``E[d d^T] = d d^T + diag(sigma_q^2 D_j c)``, the noise ``e`` of d
-  (``e' = -a e + sigma_q Phi xi``, 0 at the trial start) having variance ``sigma_q^2 D_j c`` with
-  ``c = (1 - (1 - 2 a dt)^n) / (2 a)`` after n Euler steps. A private noise draw per particle
+- expected learning (``expected``): each particle's d has no noise draws; its perceptual noise
+  is part of its Kalman covariance, and W_hat learns from ``E[d d^T] = d d^T + diag(P_dd)``
+  (P_dd also holds what the samples leave open of the s that d filters; without expected
+  learning P_dd holds only that, as in the fixed filter). A private noise draw per particle
   made W_hat jitter, and the weights punished that jitter, driving gamma and sigma_q to 0
   within two trials.
 
@@ -65,8 +66,8 @@ import math
 import numpy as np
 from numba import njit
 
-from core.filter.kernels import (block_bounds, block_count, counted, ess_of, normalized_weights, resample_cloud,
-                                 sample_seed, weighted_w_stats)
+from core.filter.kernels import (DD, SD, SS, ZD, ZS, ZZ, block_bounds, block_count, counted, ess_of,
+                                 normalized_weights, predict_cov, resample_cloud, sample_seed, weighted_w_stats)
 from core.model import A, DT, ETA, GAMMA, K_P, MU, SIGMA_Q, SIGMA_U, synergy_step
 from core.random import normal, seed_state
 
@@ -95,25 +96,19 @@ def outlier_mixture_logpdf(r2, logdet, r2_out, logdet_out, log_keep, log_eps):
 
 
 @njit(cache=True, nogil=True)
-def mixture_kalman(r, rho, pzz, pzs, pss, var_in, var_out):
-    """One synergy's Kalman update of ``(z, s)`` (covariance ``[[pzz, pzs], [pzs, pss]]``,
-    observation ``z + noise``, innovation ``r``) under the two-component observation noise:
-    the inlier update with noise variance ``var_in`` and the outlier one with ``var_out``, mixed
-    with weights ``rho`` and ``1 - rho`` and moment-matched (the mixture's mean and covariance,
-    including the spread of the two means). Returns ``(dz, ds, pzz, pzs, pss)``: the change of
-    the means and the new covariance. ``rho = 1`` is the plain Kalman update."""
-    s_in = pzz + var_in
-    gz, gs = pzz / s_in, pzs / s_in
-    s_out = pzz + var_out
-    hz, hs = pzz / s_out, pzs / s_out
-    dz = rho * gz * r + (1.0 - rho) * hz * r
-    ds = rho * gs * r + (1.0 - rho) * hs * r
-    c = rho * (1.0 - rho)
-    mz, ms = (gz - hz) * r, (gs - hs) * r
-    n_zz = rho * (1.0 - gz) * pzz + (1.0 - rho) * (1.0 - hz) * pzz + c * mz * mz
-    n_zs = rho * (1.0 - gz) * pzs + (1.0 - rho) * (1.0 - hz) * pzs + c * mz * ms
-    n_ss = rho * (pss - gs * pzs) + (1.0 - rho) * (pss - hs * pzs) + c * ms * ms
-    return dz, ds, n_zz, n_zs, n_ss
+def mixture_gain(r, rho, pzz, var_in, var_out):
+    """One synergy's Kalman update under the two-component observation noise, as two numbers:
+    the observation is ``z + noise`` with innovation ``r``, so every state's update runs along
+    the covariance column ``u = (P_zz, P_zs, P_zd)``. The inlier update (noise variance
+    ``var_in``) and the outlier one (``var_out``), mixed with weights ``rho`` and ``1 - rho``
+    and moment-matched (the mixture's mean and covariance, including the spread of the two
+    means), are: means ``+= beta r u``, covariance ``-= kappa u u^T``. Returns ``(beta, kappa)``;
+    ``rho = 1`` is the plain Kalman update (``beta = kappa = 1 / (P_zz + var_in)``)."""
+    b_in = 1.0 / (pzz + var_in)
+    b_out = 1.0 / (pzz + var_out)
+    beta = rho * b_in + (1.0 - rho) * b_out
+    spread = (b_in - b_out) * r
+    return beta, beta - rho * (1.0 - rho) * spread * spread
 
 
 @njit(cache=True, nogil=True)
@@ -256,8 +251,8 @@ def _resample(st, logw, weights, idx, work, state, rough_h, rough_floor, shrink,
     """Systematic resampling of every per-particle array in ``st``; roughening of W_hat and
     the Liu-West move of theta (in place), its covariance at least ``theta_floor^2`` (6) on the
     diagonal and at least ``gauge_floor^2`` along the gauge (:func:`floor_along_gauge`)."""
-    w_hat, s, d, z, pzz, pzs, pss, theta, pe = st
-    w_new, s_new, d_new, z_new, pzz_new, pzs_new, pss_new, theta_new, mean8, std8, mean6, cov6, chol6 = work
+    w_hat, s, d, z, pc, theta, pe = st
+    w_new, s_new, d_new, z_new, pc_new, theta_new, mean8, std8, mean6, cov6, chol6 = work
     n = w_hat.shape[0]
     normalized_weights(logw, weights)  # the theta statistics before the weights are reset
     weighted_theta_stats(theta, weights, mean6, cov6)
@@ -269,14 +264,8 @@ def _resample(st, logw, weights, idx, work, state, rough_h, rough_floor, shrink,
     resample_cloud(w_hat, s, d, z, logw, weights, idx, w_new, s_new, d_new, z_new, mean8, std8,
                    state, rough_h, rough_floor)
     for jn in range(n):  # each particle's Kalman covariances follow it
-        a_i = idx[jn]
-        for j in range(4):
-            pzz_new[jn, j] = pzz[a_i, j]
-            pzs_new[jn, j] = pzs[a_i, j]
-            pss_new[jn, j] = pss[a_i, j]
-    pzz[:] = pzz_new
-    pzs[:] = pzs_new
-    pss[:] = pss_new
+        pc_new[jn] = pc[idx[jn]]
+    pc[:] = pc_new
     liu_west_move(theta, idx, mean6, chol6, shrink, state, theta_new)
     for jn in range(n):
         # along the gauge the command law cannot see (eta -> c eta with W_hat -> W_hat / sqrt c,
@@ -341,13 +330,10 @@ def coadapt_trial(fixed, W, D, sigma_rad, outlier_prob, outlier_rad, z_obs, x_ob
     s = np.zeros((n, 4))
     d = np.zeros((n, 4))
     z = np.zeros((n, 4))
-    pzz = np.zeros((n, 4))
-    pzs = np.zeros((n, 4))
-    pss = np.zeros((n, 4))
-    st = (w_hat, s, d, z, pzz, pzs, pss, theta, pe)
-    work = (np.empty_like(w_hat), np.empty_like(s), np.empty_like(d), np.empty_like(z),
-            np.empty_like(pzz), np.empty_like(pzs), np.empty_like(pss), np.empty_like(theta),
-            np.empty(8), np.empty(8), np.empty(N_THETA), np.empty((N_THETA, N_THETA)),
+    pc = np.zeros((n, 4, 6))
+    st = (w_hat, s, d, z, pc, theta, pe)
+    work = (np.empty_like(w_hat), np.empty_like(s), np.empty_like(d), np.empty_like(z), np.empty_like(pc),
+            np.empty_like(theta), np.empty(8), np.empty(8), np.empty(N_THETA), np.empty((N_THETA, N_THETA)),
             np.empty((N_THETA, N_THETA)))
     weights = np.empty(n)
     idx = np.empty(n, dtype=np.int64)
@@ -365,11 +351,7 @@ def coadapt_trial(fixed, W, D, sigma_rad, outlier_prob, outlier_rad, z_obs, x_ob
     n_miss = 0
     n_out = 0
     min_ess = np.inf
-    # expected learning: the noise part e of d (e' = -a e + sigma_q Phi xi, e = 0 at the trial
-    # start) has E[e_j^2] = sigma_q^2 D_j c_q after n Euler steps, c_q = (1 - (1 - 2 a dt)^n) / (2 a)
-    c_q = 0.0
-    c_blk = 0.0
-    decay_q = 1.0 - 2.0 * fixed[A] * dt
+    b_d = 1.0 - fixed[A] * dt  # d' = b_d d + dt s (+ perceptual noise)
     inc = np.empty((2, 4))
     g_bar = np.zeros(4)
     if np.all(np.isfinite(g_given)):
@@ -384,12 +366,11 @@ def coadapt_trial(fixed, W, D, sigma_rad, outlier_prob, outlier_rad, z_obs, x_ob
         for b in range(block_count(n)):
             seed_state(sample_seed(sample, b), rng)  # the block's stream, as in the fixed filter
             lo, hi = block_bounds(b, n)
-            c_blk = c_q  # every block steps through the same sample
             if k == 0:
                 for i in range(lo, hi):
                     for j in range(4):
                         z[i, j] = z_obs[0, j] if np.isfinite(z_obs[0, j]) else 0.0
-                        pzz[i, j] = var_obs[j]
+                        pc[i, j, ZZ] = var_obs[j]
                     # the same step of sqrt(eta) W_hat (what the command law sees) at every
                     # point of a gauge: a step of W_hat alone would penalise the larger etas
                     drift = trial_drift * math.sqrt(fixed[ETA] / pe[i, ETA])
@@ -400,12 +381,13 @@ def coadapt_trial(fixed, W, D, sigma_rad, outlier_prob, outlier_rad, z_obs, x_ob
                     p = pe[i]
                     x_tmp[0] = x_obs[kk, 0]  # synergy_step advances its cursor argument
                     x_tmp[1] = x_obs[kk, 1]
-                    if expected:  # d without its noise; the noise's part of d d^T is var_q
-                        var_q = p[SIGMA_Q] * p[SIGMA_Q] * c_blk
-                        for j in range(4):
-                            for r in range(2):
-                                inc[r, j] = -dt * p[GAMMA] * (w_hat[i, r, j] - W[r, j]) * var_q * D[j]
-                    else:
+                    # W_hat learns from E[d d^T] = d d^T + diag(P_dd): synergy_step takes the
+                    # mean's part, this the variance's (of d's noise with expected learning)
+                    for j in range(4):
+                        for r in range(2):
+                            inc[r, j] = -dt * p[GAMMA] * (w_hat[i, r, j] - W[r, j]) * pc[i, j, DD]
+                    q_d = p[SIGMA_Q] * p[SIGMA_Q] * dt if expected else 0.0
+                    if not expected:  # the noise of d drawn instead
                         for j in range(4):
                             nu_q[j] = sq_d[j] * normal(rng)
                     for j in range(4):
@@ -415,20 +397,12 @@ def coadapt_trial(fixed, W, D, sigma_rad, outlier_prob, outlier_rad, z_obs, x_ob
                         if not (dec >= 0.0):
                             dec = 0.0
                         dec = min(dec, 1.0)
-                        # P <- F P F^T + Q with F = [[1, dt], [0, dec]]
-                        a_zz = pzz[i, j] + 2.0 * dt * pzs[i, j] + dt * dt * pss[i, j]
-                        a_zs = dec * (pzs[i, j] + dt * pss[i, j])
-                        pss[i, j] = dec * dec * pss[i, j] + p[SIGMA_U] * p[SIGMA_U] * dt * D[j]
-                        pzz[i, j] = a_zz
-                        pzs[i, j] = a_zs
+                        predict_cov(pc[i, j], dt, dec, b_d, p[SIGMA_U] * p[SIGMA_U] * dt * D[j], q_d * D[j])
                     synergy_step(p, W, D, x_tmp, w_hat[i], d[i], s[i], target, zero4,
                                  zero4 if expected else nu_q)
-                    if expected:
-                        for r in range(2):
-                            for j in range(4):
-                                w_hat[i, r, j] += inc[r, j]
-                c_blk = c_blk * decay_q + dt
-        c_q = c_blk
+                    for r in range(2):
+                        for j in range(4):
+                            w_hat[i, r, j] += inc[r, j]
         if k == 0:
             continue
         y = z_obs[k]
@@ -442,8 +416,8 @@ def coadapt_trial(fixed, W, D, sigma_rad, outlier_prob, outlier_rad, z_obs, x_ob
             r2_out = 0.0
             logdet_out = 0.0
             for j in range(4):
-                sj = pzz[i, j] + var_obs[j]
-                oj = pzz[i, j] + var_out[j]
+                sj = pc[i, j, ZZ] + var_obs[j]
+                oj = pc[i, j, ZZ] + var_out[j]
                 r = y[j] - z[i, j]
                 r2 += r * r / sj
                 logdet += math.log(sj)
@@ -469,9 +443,9 @@ def coadapt_trial(fixed, W, D, sigma_rad, outlier_prob, outlier_rad, z_obs, x_ob
                     z[i, j] = y[j]
                     s[i, j] = 0.0
                     d[i, j] = 0.0
-                    pzz[i, j] = var_obs[j]
-                    pzs[i, j] = 0.0
-                    pss[i, j] = 0.0
+                    for m in range(6):
+                        pc[i, j, m] = 0.0
+                    pc[i, j, ZZ] = var_obs[j]
                 logw[i] = 0.0
             continue
         out_mean = 0.0
@@ -483,10 +457,19 @@ def coadapt_trial(fixed, W, D, sigma_rad, outlier_prob, outlier_rad, z_obs, x_ob
             wsum += wi
             out_mean += wi * (1.0 - rho[i])
             for j in range(4):
-                dz, ds, pzz[i, j], pzs[i, j], pss[i, j] = mixture_kalman(
-                    y[j] - z[i, j], rho[i], pzz[i, j], pzs[i, j], pss[i, j], var_obs[j], var_out[j])
-                z[i, j] += dz
-                s[i, j] += ds
+                c = pc[i, j]
+                inn = y[j] - z[i, j]
+                beta, kappa = mixture_gain(inn, rho[i], c[ZZ], var_obs[j], var_out[j])
+                u_z, u_s, u_d = c[ZZ], c[ZS], c[ZD]
+                z[i, j] += beta * inn * u_z
+                s[i, j] += beta * inn * u_s
+                d[i, j] += beta * inn * u_d  # d is a filter of the past s, which inn corrects too
+                c[ZZ] -= kappa * u_z * u_z
+                c[ZS] -= kappa * u_z * u_s
+                c[ZD] -= kappa * u_z * u_d
+                c[SS] -= kappa * u_s * u_s
+                c[SD] -= kappa * u_s * u_d
+                c[DD] -= kappa * u_d * u_d
         if out_mean > 0.5 * wsum:
             n_out += 1
         e = ess_of(logw)

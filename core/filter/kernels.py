@@ -1,9 +1,13 @@
 """numba kernels of the particle filter (``cache=True, nogil=True``; no fastmath).
 
 The filter is marginalised (Rao-Blackwellised): particle i samples the learner's estimate
-``w_hat[i]`` (2 x 4) and the synergy velocity filter ``d[i]`` (4); given them the synergy
-position ``z = Phi q`` (4, rad) and command ``s = Phi u`` (4, rad/s) are linear-Gaussian, and a
-Kalman filter per particle carries their means ``z[i]``, ``s[i]`` (see :func:`filter_trial`).
+``w_hat[i]`` (2 x 4) and the perceptual noise of the synergy velocity filter d; given them the
+synergy position ``z = Phi q`` (4, rad), command ``s = Phi u`` (4, rad/s) and velocity filter
+``d`` (4, rad/s; ``d' = -a d + s`` plus that noise) are linear-Gaussian, and a Kalman filter per
+particle carries their means ``z[i]``, ``s[i]``, ``d[i]`` (see :func:`filter_trial`). W_hat
+learns from ``E[d d^T] = d d^T + diag(P_dd)``: an observation corrects the past s that d
+filters, so d is corrected with them (built from the filtered s alone, d came out too small
+and the model learned too slowly; docs/estimation.md).
 The cursor is an input, not a state: every particle's command law sees the cursor shown to
 the participant.
 
@@ -288,14 +292,34 @@ def _reweigh_block(lo, hi, ll, best, logw, w, bits, scale):
     return s1, s2
 
 
+#: The entries of one synergy's Kalman covariance of ``(z, s, d)`` in the last axis of the
+#: filters' covariance arrays: zz, zs, zd, ss, sd, dd.
+ZZ, ZS, ZD, SS, SD, DD = range(6)
+
+
+@njit(cache=True, nogil=True)
+def predict_cov(c, dt, dec, b, q_s, q_d):
+    """One model step of a synergy's covariance ``c`` (6, :data:`ZZ` ...), in place:
+    ``P <- F P F^T + diag(0, q_s, q_d)`` with ``F = [[1, dt, 0], [0, dec, 0], [0, dt, b]]``
+    (z' = z + dt s, s' = dec s + noise, d' = b d + dt s + noise; ``b = 1 - a dt``)."""
+    zz, zs, zd, ss, sd, dd = c[ZZ], c[ZS], c[ZD], c[SS], c[SD], c[DD]
+    c[ZZ] = zz + 2.0 * dt * zs + dt * dt * ss
+    c[ZS] = dec * (zs + dt * ss)
+    c[ZD] = dt * (zs + dt * ss) + b * (zd + dt * sd)
+    c[SS] = dec * dec * ss + q_s
+    c[SD] = dec * (dt * ss + b * sd)
+    c[DD] = dt * dt * ss + 2.0 * dt * b * sd + b * b * dd + q_d
+
+
 @njit(cache=True, nogil=True)
 def _advance_block(lo, hi, g, first, n_steps, p, trial_drift, W, D, z_first, e0, e1, observed, y,
-                   inv_s, w_hat, s, d, z, logw, ll):
+                   inv_s, pdd, w_hat, s, d, z, logw, ll):
     """One sample of :func:`filter_trial` for the particles ``lo`` to ``hi`` (one block), with
     the block's generator value ``g`` (:func:`core.random.seeded`): at the trial's first sample
     (``first``) the reset of s, d, z and the drift of W_hat (SD ``trial_drift``); then
     ``n_steps`` model steps with the parameters ``p`` (the command law seeing the cursor error
-    ``e0``, ``e1``); when ``observed``, the log weights before normalisation into ``ll`` for
+    ``e0``, ``e1``; W_hat learning from ``E[d d^T] = d d^T + diag(pdd)``, ``pdd`` (n_steps x 4)
+    the variance of d's Kalman part before each step); when ``observed``, the log weights before normalisation into ``ll`` for
     the observation ``y`` (inverse innovation variances ``inv_s``). Returns the block's largest
     of them (-inf when none, or not ``observed``).
 
@@ -327,7 +351,8 @@ def _advance_block(lo, hi, g, first, n_steps, p, trial_drift, W, D, z_first, e0,
             for a in range(8):
                 x_n, g = normal_v(g)
                 w_hat[i, a // 4, a % 4] += trial_drift * x_n
-    for _ in range(n_steps):
+    for step in range(n_steps):
+        v_d0, v_d1, v_d2, v_d3 = pdd[step, 0], pdd[step, 1], pdd[step, 2], pdd[step, 3]
         for i in range(lo, hi):
             x_n, g = normal_v(g)
             nu0 = sq_d0 * x_n
@@ -339,7 +364,7 @@ def _advance_block(lo, hi, g, first, n_steps, p, trial_drift, W, D, z_first, e0,
             nu3 = sq_d3 * x_n
             # core.model.synergy_step without command noise and without the cursor update,
             # written out with its constants hoisted and the particle's state in locals: the
-            # same operations in the same order
+            # same operations in the same order, then the learning's P_dd term
             s0, s1, s2, s3 = s[i, 0], s[i, 1], s[i, 2], s[i, 3]
             d0, d1, d2, d3 = d[i, 0], d[i, 1], d[i, 2], d[i, 3]
             a0, a1, a2, a3 = w_hat[i, 0, 0], w_hat[i, 0, 1], w_hat[i, 0, 2], w_hat[i, 0, 3]
@@ -364,14 +389,14 @@ def _advance_block(lo, hi, g, first, n_steps, p, trial_drift, W, D, z_first, e0,
             d[i, 1] = d1 + (dt * (minus_a * d1 + s1) + c_q * nu1)
             d[i, 2] = d2 + (dt * (minus_a * d2 + s2) + c_q * nu2)
             d[i, 3] = d3 + (dt * (minus_a * d3 + s3) + c_q * nu3)
-            w_hat[i, 0, 0] = a0 + gw0 * d0
-            w_hat[i, 0, 1] = a1 + gw0 * d1
-            w_hat[i, 0, 2] = a2 + gw0 * d2
-            w_hat[i, 0, 3] = a3 + gw0 * d3
-            w_hat[i, 1, 0] = b0 + gw1 * d0
-            w_hat[i, 1, 1] = b1 + gw1 * d1
-            w_hat[i, 1, 2] = b2 + gw1 * d2
-            w_hat[i, 1, 3] = b3 + gw1 * d3
+            w_hat[i, 0, 0] = (a0 + gw0 * d0) + minus_dt_gamma * (a0 - W00) * v_d0
+            w_hat[i, 0, 1] = (a1 + gw0 * d1) + minus_dt_gamma * (a1 - W01) * v_d1
+            w_hat[i, 0, 2] = (a2 + gw0 * d2) + minus_dt_gamma * (a2 - W02) * v_d2
+            w_hat[i, 0, 3] = (a3 + gw0 * d3) + minus_dt_gamma * (a3 - W03) * v_d3
+            w_hat[i, 1, 0] = (b0 + gw1 * d0) + minus_dt_gamma * (b0 - W10) * v_d0
+            w_hat[i, 1, 1] = (b1 + gw1 * d1) + minus_dt_gamma * (b1 - W11) * v_d1
+            w_hat[i, 1, 2] = (b2 + gw1 * d2) + minus_dt_gamma * (b2 - W12) * v_d2
+            w_hat[i, 1, 3] = (b3 + gw1 * d3) + minus_dt_gamma * (b3 - W13) * v_d3
     best = -np.inf
     if observed:
         for i in range(lo, hi):
@@ -400,23 +425,26 @@ def _make_filter_trial(loop):
         trial's start every W_hat entry takes a random step ``N(0, trial_drift^2)`` (artificial
         dynamics for learning the filter does not see and for model error).
 
-        Marginalised (Rao-Blackwellised) particle filter: W_hat and d are sampled; the synergy
-        position z and command s, linear-Gaussian given them, are a Kalman filter per particle.
-        ``z`` and ``s`` hold each particle's Kalman means; the covariance, one 2 x 2 block
-        (z_j, s_j) per synergy, is shared by all particles because it is propagated with the
-        diagonal decay ``1 - dt eta (mu + D_j G_jj)`` of the command law, G = W_bar^T W_bar for
-        the cloud's mean W_bar at the trial start, clipped to [0, 1] (cross-synergy coupling is
-        left out of the covariance, not out of the means).
+        Marginalised (Rao-Blackwellised) particle filter: W_hat and d's perceptual noise are
+        sampled; the synergy position z, command s and velocity filter d, linear-Gaussian given
+        them, are a Kalman filter per particle. ``z``, ``s`` and ``d`` hold each particle's
+        Kalman means (d's with its own noise); the covariance, one 3 x 3 block (z_j, s_j, d_j)
+        per synergy (:func:`predict_cov`, d's noise drawn, not in it), is shared by all
+        particles because it is propagated with the diagonal decay ``1 - dt eta (mu + D_j
+        G_jj)`` of the command law, G = W_bar^T W_bar for the cloud's mean W_bar at the trial
+        start, clipped to [0, 1] (cross-synergy coupling is left out of the covariance, not out
+        of the means). W_hat learns from ``d d^T + diag(P_dd)``.
 
         Sample k: ``steps[k]`` Euler-Maruyama steps of :func:`core.model.synergy_step`
         (noise-free command, perceptual noise on d), the command law seeing the cursor
         ``x_obs[k - 1]`` (the one shown; ``x_obs[0]`` for k = 0), written out in
         :func:`_advance_block` with the parameters hoisted and the unused cursor update left
-        out (the same operations in the same order, so the same bits;
+        out (the same operations in the same order, so the same bits, and the learning's P_dd
+        term;
         tests/core/test_filter_numpy.py checks the kernel against an independent NumPy version
         of the filter); then observation
         ``z_obs[k] ~ N(z, sigma_rad^2 D)`` (observation 0 only places the cloud) weights each
-        particle by its Kalman predictive density and updates its means. A non-finite
+        particle by its Kalman predictive density and updates its means of z, s and d. A non-finite
         observation is skipped (counted as missing). Particles are handled in blocks of
         :data:`BLOCK` (module docstring), in parallel in the kernel built with ``prange``.
 
@@ -451,11 +479,12 @@ def _make_filter_trial(loop):
             if not (decay[j] >= 0.0):  # also NaN: a cloud the Euler step cannot integrate
                 decay[j] = 0.0
             decay[j] = min(decay[j], 1.0)
-        pzz = np.empty(4)
-        pzs = np.empty(4)
-        pss = np.empty(4)
+        b_d = 1.0 - p[A] * dt  # d' = b_d d + dt s + perceptual noise
+        pc = np.zeros((4, 6))  # the (z, s, d) covariance of each synergy (ZZ ...)
+        pdd = np.empty((max(1, np.max(steps)), 4))  # d's variance before each step of a sample
         gain_z = np.zeros(4)
         gain_s = np.zeros(4)
+        gain_d = np.zeros(4)
         inv_s = np.zeros(4)
         ll = np.empty(n)
         w_work = np.empty(n)  # the weights exp(logw) of _reweigh_block
@@ -481,24 +510,22 @@ def _make_filter_trial(loop):
             n_steps = steps[k]
             if k == 0:
                 for j in range(4):
-                    pzz[j] = var_obs[j]
-                    pzs[j] = 0.0
-                    pss[j] = 0.0
-            for _ in range(n_steps):
+                    for m in range(6):
+                        pc[j, m] = 0.0
+                    pc[j, ZZ] = var_obs[j]
+            for step in range(n_steps):
                 for j in range(4):
-                    # P <- F P F^T + Q with F = [[1, dt], [0, decay]]
-                    a_zz = pzz[j] + 2.0 * dt * pzs[j] + dt * dt * pss[j]
-                    a_zs = decay[j] * (pzs[j] + dt * pss[j])
-                    pss[j] = decay[j] * decay[j] * pss[j] + q_s[j]
-                    pzz[j] = a_zz
-                    pzs[j] = a_zs
+                    pdd[step, j] = pc[j, DD]
+                    # d's noise is drawn per particle, so Q has no d part
+                    predict_cov(pc[j], dt, decay[j], b_d, q_s[j], 0.0)
             observed = k > 0 and _finite4(z_obs[k])
             if observed:
                 for j in range(4):
-                    s_j = pzz[j] + var_obs[j]
+                    s_j = pc[j, ZZ] + var_obs[j]
                     inv_s[j] = 1.0 / s_j
-                    gain_z[j] = pzz[j] / s_j
-                    gain_s[j] = pzs[j] / s_j
+                    gain_z[j] = pc[j, ZZ] / s_j
+                    gain_s[j] = pc[j, ZS] / s_j
+                    gain_d[j] = pc[j, ZD] / s_j
             kk = k - 1 if k > 0 else 0
             # the cursor error the command law sees (the cursor is an input, not a state)
             e0 = target[0] - x_obs[kk, 0]
@@ -507,7 +534,7 @@ def _make_filter_trial(loop):
                 lo, hi = block_bounds(b, n)
                 block_best[b] = _advance_block(lo, hi, seeded(sample_seed(sample, b)), k == 0, n_steps,
                                                p, trial_drift, W, D, z_obs[0], e0, e1, observed,
-                                               z_obs[k], inv_s, w_hat, s, d, z, logw, ll)
+                                               z_obs[k], inv_s, pdd, w_hat, s, d, z, logw, ll)
             if k == 0:
                 continue
             if not observed:
@@ -535,18 +562,22 @@ def _make_filter_trial(loop):
                         r = z_obs[k, j] - z[i, j]
                         z[i, j] += gain_z[j] * r
                         s[i, j] += gain_s[j] * r
+                        d[i, j] += gain_d[j] * r  # d filters the past s, which r corrects too
             s1 = 0.0
             s2 = 0.0
             for b in range(n_blocks):
                 s1 += block_s1[b]
                 s2 += block_s2[b]
             for j in range(4):
-                # P <- (I - K H) P
-                n_ss = pss[j] - gain_s[j] * pzs[j]
-                n_zs = (1.0 - gain_z[j]) * pzs[j]
-                pzz[j] = (1.0 - gain_z[j]) * pzz[j]
-                pzs[j] = n_zs
-                pss[j] = n_ss
+                # P <- (I - K H) P = P - u u^T / S along u = P[:, z]
+                c = pc[j]
+                u_z, u_s, u_d = c[ZZ], c[ZS], c[ZD]
+                c[ZZ] -= gain_z[j] * u_z
+                c[ZS] -= gain_z[j] * u_s
+                c[ZD] -= gain_z[j] * u_d
+                c[SS] -= gain_s[j] * u_s
+                c[SD] -= gain_s[j] * u_d
+                c[DD] -= gain_d[j] * u_d
             e = s1 * s1 / s2
             if e < min_ess:
                 min_ess = e

@@ -13,8 +13,9 @@ from core.errors import EstimatorError
 from core.filter import FilterSettings, ParticleFilter
 from core.filter.coadapt import PARAM_NAMES, CoadaptSettings, CoadaptiveFilter, ParamPrior
 from core.filter import coadapt_kernels
-from core.filter.coadapt_kernels import (cholesky_psd, floor_along_gauge, liu_west_move, mixture_kalman,
-                                          natural_params, outlier_mixture_logpdf, weighted_theta_stats)
+from core.filter.coadapt_kernels import (cholesky_psd, floor_along_gauge, liu_west_move, mixture_gain,
+                                          natural_params, outlier_mixture_logpdf, predict_cov,
+                                          weighted_theta_stats)
 from core.filter.kernels import systematic_indices
 from core.model import HMLParams, synergy_step
 from core.random import seed_state
@@ -43,26 +44,41 @@ def test_outlier_mixture_density_and_inlier_probability_equal_scipys(eps):
         assert rho == 1.0  # no outlier component: the Gaussian likelihood
 
 
-def test_mixture_kalman_is_the_moment_matched_mixture_of_the_two_updates():
-    """Against a plain NumPy Kalman update of the 2-state (z, s) with H = [1, 0] for each noise
-    variance, mixed by rho: the mixture's mean and covariance E[x x^T] - m m^T."""
-    P = np.array([[0.4, 0.15], [0.15, 0.9]])
+def test_mixture_gain_is_the_moment_matched_mixture_of_the_two_updates():
+    """Against a plain NumPy Kalman update of the 3-state (z, s, d) with H = [1, 0, 0] for each
+    noise variance, mixed by rho: the mixture's mean and covariance E[x x^T] - m m^T, which the
+    kernel forms as means + beta r u and covariance - kappa u u^T along u = P[:, 0]."""
+    a = np.array([[0.6, 0.1, 0.2], [0.3, 0.9, 0.0], [0.1, 0.4, 0.5]])
+    P = a @ a.T
     r, var_in, var_out = 0.8, 0.05, 3.0
-    H = np.array([[1.0, 0.0]])
+    H = np.array([[1.0, 0.0, 0.0]])
     def kalman(var):
         K = P @ H.T / (H @ P @ H.T + var)
-        return (K * r).ravel(), (np.eye(2) - K @ H) @ P
+        return (K * r).ravel(), (np.eye(3) - K @ H) @ P
     (m_in, P_in), (m_out, P_out) = kalman(var_in), kalman(var_out)
+    u = P[:, 0]
     for rho in (1.0, 0.7, 0.2, 0.0):
         m = rho * m_in + (1 - rho) * m_out
         second = rho * (P_in + np.outer(m_in, m_in)) + (1 - rho) * (P_out + np.outer(m_out, m_out))
         want = second - np.outer(m, m)
-        dz, ds, pzz, pzs, pss = mixture_kalman(r, rho, P[0, 0], P[0, 1], P[1, 1], var_in, var_out)
-        np.testing.assert_allclose([dz, ds], m, rtol=1e-12)
-        np.testing.assert_allclose([[pzz, pzs], [pzs, pss]], want, rtol=1e-12, atol=1e-15)
+        beta, kappa = mixture_gain(r, rho, P[0, 0], var_in, var_out)
+        np.testing.assert_allclose(beta * r * u, m, rtol=1e-12)
+        np.testing.assert_allclose(P - kappa * np.outer(u, u), want, rtol=1e-12, atol=1e-15)
     # rho = 1 is exactly the Gaussian update (the fixed filter's arithmetic)
-    dz, _, pzz, _, _ = mixture_kalman(r, 1.0, P[0, 0], P[0, 1], P[1, 1], var_in, var_out)
-    assert dz == P[0, 0] / (P[0, 0] + var_in) * r and pzz == (1 - P[0, 0] / (P[0, 0] + var_in)) * P[0, 0]
+    beta, kappa = mixture_gain(r, 1.0, P[0, 0], var_in, var_out)
+    assert beta == kappa == 1.0 / (P[0, 0] + var_in)
+
+
+def test_predict_cov_is_f_p_f_transposed_plus_q():
+    """One model step of a synergy's (z, s, d) covariance against NumPy's F P F^T + Q."""
+    a = np.array([[0.6, 0.1, 0.2], [0.3, 0.9, 0.0], [0.1, 0.4, 0.5]])
+    P = a @ a.T
+    dt, dec, b, q_s, q_d = 0.01, 0.93, 0.9, 0.02, 0.003
+    F = np.array([[1.0, dt, 0.0], [0.0, dec, 0.0], [0.0, dt, b]])
+    want = F @ P @ F.T + np.diag([0.0, q_s, q_d])
+    c = P[[0, 0, 0, 1, 1, 2], [0, 1, 2, 1, 2, 2]].copy()  # zz zs zd ss sd dd
+    predict_cov(c, dt, dec, b, q_s, q_d)
+    np.testing.assert_allclose(c, want[[0, 0, 0, 1, 1, 2], [0, 1, 2, 1, 2, 2]], rtol=1e-13)
 
 
 def test_cholesky_psd_factors_definite_and_singular_covariances():
@@ -152,7 +168,7 @@ def test_a_resampling_moves_w_hat_along_the_gauge_with_eta():
     pe = np.empty((n, 8))
     natural_params(theta, fixed, pe)
     old_w, old_theta = w_hat.copy(), theta.copy()
-    cols = [np.zeros((n, 4)) for _ in range(6)]
+    cols = [np.zeros((n, 4)) for _ in range(3)] + [np.zeros((n, 4, 6))]  # s, d, z and the covariances
     st = (w_hat, *cols, theta, pe)
     work = (*(np.empty_like(a) for a in (w_hat, *cols, theta)), np.empty(8), np.empty(8), np.empty(6),
             np.empty((6, 6)), np.empty((6, 6)))
@@ -214,6 +230,76 @@ def test_expected_learning_is_the_mean_of_the_noisy_learning(session):
     assert np.max(np.abs(moved)) > 20 * np.max(se), "the noise must move W_hat for the test to mean something"
     tolerance = 4 * np.max(se) + 0.02 * np.max(np.abs(moved))  # Monte Carlo error; gamma^2 terms
     np.testing.assert_allclose(est.w_hat_mean - W_HAT0, moved, atol=tolerance)
+
+
+def test_the_learning_sees_d_as_the_kalman_filter_of_z_s_and_d_does(session):
+    """d is a filter of the command s, so an observation that corrects s corrects d too, and
+    W_hat learns from E[d d^T] = d d^T + P_dd. With W_hat's columns orthogonal (G diagonal, so
+    the per-synergy covariance is exact), no drift and a learning rate small enough that W_hat
+    stays put within the trial, one particle's change of W_hat equals -dt gamma (W_hat - W)
+    times the sum over model steps of E[d d^T] from an independent NumPy Kalman filter of the
+    12-state (z, s, d). Without the correction of d (its mean from the filtered s alone) the
+    change is off by far more than the tolerance."""
+    phi, W, C, data, _ = session
+    t, q, x, target = data[3]
+    D = np.sum(phi ** 2, axis=1)
+    p = dataclasses.replace(PARAMS, gamma=1e-6).as_array()
+    gamma, eta, mu, k_p, sigma_u, sigma_q, a, dt = p
+    w0 = np.array([[0.8, 0.0, 0.0, 0.0], [0.0, -0.6, 0.0, 0.0]])
+    sigma_rad = 0.003
+    z_obs = q @ phi.T
+    # the reference: the 12-state Kalman filter (z, s, d), means and covariance
+    G = w0.T @ w0
+    F = np.eye(12)
+    F[0:4, 4:8] = dt * np.eye(4)
+    F[4:8, 4:8] = np.eye(4) - dt * eta * (D[:, None] * G + mu * np.eye(4))
+    F[8:12, 4:8] = dt * np.eye(4)
+    F[8:12, 8:12] = (1 - a * dt) * np.eye(4)
+    Q = np.zeros((12, 12))
+    Q[4:8, 4:8] = np.diag(sigma_u ** 2 * dt * D)
+    Q[8:12, 8:12] = np.diag(sigma_q ** 2 * dt * D)  # expected learning: d's noise in P_dd
+    R = np.diag(sigma_rad ** 2 * D)
+    m = np.concatenate([z_obs[0], np.zeros(8)])
+    P = np.zeros((12, 12))
+    P[0:4, 0:4] = R
+    second = np.zeros((4, 4))  # sum over model steps of E[d d^T]
+    for k in range(len(t)):
+        e = target - x[max(k - 1, 0)]
+        second += np.outer(m[8:], m[8:]) + P[8:, 8:]
+        m = F @ m
+        m[4:8] += dt * eta * k_p * D * (w0.T @ e)
+        P = F @ P @ F.T + Q
+        if k == 0:
+            continue
+        S = P[0:4, 0:4] + R
+        K = P[:, 0:4] @ np.linalg.inv(S)
+        m = m + K @ (z_obs[k] - m[0:4])
+        P = P - K @ P[0:4, :]
+    want = -dt * gamma * (w0 - W) @ second
+    w_hat = w0[None].copy()
+    coadapt_kernels.coadapt_trial(
+        p, W, D, sigma_rad, 0.0, 1.0, np.ascontiguousarray(z_obs), np.ascontiguousarray(x), np.ones(len(t), np.int64),
+        np.asarray(target, float), w_hat, np.log(p[None, :6]).copy(), np.zeros(1), np.uint64(1), 0.0, 0.0, 0.0, 0.0,
+        0.9, np.zeros(6), 0.0, 0.0, w0.reshape(8), True, False, np.full(4, np.nan), np.zeros(1))
+    got = w_hat[0] - w0
+    np.testing.assert_allclose(got, want, rtol=1e-3, atol=1e-6 * np.abs(want).max())
+    # the same sum with d's mean from the filtered s alone (not corrected by the observations)
+    m = np.concatenate([z_obs[0], np.zeros(8)])
+    P = np.zeros((12, 12))
+    P[0:4, 0:4] = R
+    lagged = np.zeros((4, 4))
+    for k in range(len(t)):
+        e = target - x[max(k - 1, 0)]
+        lagged += np.outer(m[8:], m[8:]) + P[8:, 8:]
+        m = F @ m
+        m[4:8] += dt * eta * k_p * D * (w0.T @ e)
+        P = F @ P @ F.T + Q
+        if k == 0:
+            continue
+        K = P[:, 0:4] @ np.linalg.inv(P[0:4, 0:4] + R)
+        m[0:8] = m[0:8] + K[0:8] @ (z_obs[k] - m[0:4])
+        P = P - K @ P[0:4, :]
+    assert np.max(np.abs(-dt * gamma * (w0 - W) @ lagged - want)) > 100 * np.max(np.abs(got - want))
 
 
 @pytest.fixture(scope="module")

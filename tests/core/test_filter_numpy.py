@@ -14,7 +14,9 @@ from core.model import HMLParams, synergy_step
 
 def numpy_filter_trial(p, W, D, sigma_rad, z_obs, x_obs, steps, target, w_hat, logw, seed,
                        trial_drift, resample_below, rough_h, rough_floor, reseed_std, fallback_mean):
-    """The marginalised particle filter of one trial, vectorised over particles with NumPy.
+    """The marginalised particle filter of one trial, vectorised over particles with NumPy: the
+    (z_j, s_j, d_j) covariance of each synergy a 3 x 3 matrix, predicted as F P F^T + Q and
+    updated as (I - K H) P; W_hat learns from d d^T + diag(P_dd).
     Returns the new (w_hat, logw, s, d, z) and (n_resampled, n_recovered, n_missing)."""
     gamma, eta, mu, k_p, sigma_u, sigma_q, a, dt = p
     w_hat = np.array(w_hat, dtype=float)
@@ -44,9 +46,12 @@ def numpy_filter_trial(p, W, D, sigma_rad, z_obs, x_obs, steps, target, w_hat, l
     s = np.zeros((n, 4))
     d = np.zeros((n, 4))
     z = np.zeros((n, 4))
-    pzz = var_obs.copy()
-    pzs = np.zeros(4)
-    pss = np.zeros(4)
+    P = np.zeros((4, 3, 3))
+    P[:, 0, 0] = var_obs
+    F = np.zeros((4, 3, 3))
+    F[:, 0, 0], F[:, 0, 1], F[:, 1, 1], F[:, 2, 1], F[:, 2, 2] = 1.0, dt, decay, dt, 1.0 - a * dt
+    Q = np.zeros((4, 3, 3))
+    Q[:, 1, 1] = q_s
     n_res = n_rec = n_miss = 0
     just_reseeded = False
     for k in range(len(z_obs)):
@@ -65,15 +70,15 @@ def numpy_filter_trial(p, W, D, sigma_rad, z_obs, x_obs, steps, target, w_hat, l
             d_old = d
             d = d + dt * (-a * d + s) + sigma_q * np.sqrt(dt) * nu_q
             s = s + dt * ds
-            w_hat = w_hat - dt * gamma * wd[:, :, None] * d_old[:, None, :]
-            pzz, pzs, pss = (pzz + 2 * dt * pzs + dt * dt * pss, decay * (pzs + dt * pss),
-                             decay ** 2 * pss + q_s)
+            w_hat = (w_hat - dt * gamma * wd[:, :, None] * d_old[:, None, :]
+                     - dt * gamma * (w_hat - W) * P[:, 2, 2])
+            P = F @ P @ F.transpose(0, 2, 1) + Q
         if k == 0:
             continue
         if not np.all(np.isfinite(z_obs[k])):
             n_miss += 1
             continue
-        S = pzz + var_obs
+        S = P[:, 0, 0] + var_obs
         r = z_obs[k] - z
         with np.errstate(invalid="ignore", over="ignore"):
             ll = logw - 0.5 * np.sum(r * r / S, axis=1)
@@ -93,9 +98,11 @@ def numpy_filter_trial(p, W, D, sigma_rad, z_obs, x_obs, steps, target, w_hat, l
             continue
         just_reseeded = False
         logw = ll - best
-        z = z + (pzz / S) * r
-        s = s + (pzs / S) * r
-        pzz, pzs, pss = (1 - pzz / S) * pzz, (1 - pzz / S) * pzs, pss - (pzs / S) * pzs
+        K = P[:, :, 0] / S[:, None]  # (4, 3): the gains of z, s, d
+        z = z + K[:, 0] * r
+        s = s + K[:, 1] * r
+        d = d + K[:, 2] * r
+        P = P - K[:, :, None] * P[:, None, 0, :]
         wts = weights_of(logw)
         if 1.0 / np.sum(wts ** 2) < resample_below:
             n_res += 1
