@@ -1,8 +1,9 @@
 """The co-adapted filter's first trials, sampled by an SMC sampler with adaptive tempering.
 
-An option (``[estimator] coadapt_start_trials``, 0 by default): on simulated participants it
-makes the band far more honest, on the real participant of ../shared/data it makes the
-estimate flat (docs/estimation.md).
+On by default (``[estimator] coadapt_start_trials = 2``; 0 turns it off): on simulated
+participants it makes the band far more honest, and since ``d`` is in the Kalman state the
+estimate follows the real participant of ../shared/data as well as without it
+(docs/estimation.md).
 
 Why: the first trial fixes the combinations of parameters and W_hat(0) that the command law sees
 so sharply that the sequential filter resamples 30 to 130 times within it. Each resampling at a

@@ -116,4 +116,6 @@ def test_bad_start_settings_raise():
         CoadaptSettings(start_trials=1.5)
     with pytest.raises(EstimatorError, match="expected_learning"):
         CoadaptSettings(expected_learning=False, start_trials=1)
-    assert CoadaptSettings(expected_learning=False).start_trials == 0  # off by default
+    with pytest.raises(EstimatorError, match="expected_learning"):
+        CoadaptSettings(expected_learning=False)  # the default start needs the expected learning
+    assert CoadaptSettings(expected_learning=False, start_trials=0).start_trials == 0
