@@ -259,23 +259,29 @@ def test_the_learning_sees_d_as_the_kalman_filter_of_z_s_and_d_does(session):
     Q[4:8, 4:8] = np.diag(sigma_u ** 2 * dt * D)
     Q[8:12, 8:12] = np.diag(sigma_q ** 2 * dt * D)  # expected learning: d's noise in P_dd
     R = np.diag(sigma_rad ** 2 * D)
-    m = np.concatenate([z_obs[0], np.zeros(8)])
-    P = np.zeros((12, 12))
-    P[0:4, 0:4] = R
-    second = np.zeros((4, 4))  # sum over model steps of E[d d^T]
-    for k in range(len(t)):
-        e = target - x[max(k - 1, 0)]
-        second += np.outer(m[8:], m[8:]) + P[8:, 8:]
-        m = F @ m
-        m[4:8] += dt * eta * k_p * D * (w0.T @ e)
-        P = F @ P @ F.T + Q
-        if k == 0:
-            continue
-        S = P[0:4, 0:4] + R
-        K = P[:, 0:4] @ np.linalg.inv(S)
-        m = m + K @ (z_obs[k] - m[0:4])
-        P = P - K @ P[0:4, :]
-    want = -dt * gamma * (w0 - W) @ second
+
+    def second_moment(correct_d):
+        """Sum over model steps of E[d d^T] under the 12-state Kalman filter; with correct_d
+        False the observations correct z and s only, d's mean is built from the filtered s."""
+        m = np.concatenate([z_obs[0], np.zeros(8)])
+        P = np.zeros((12, 12))
+        P[0:4, 0:4] = R
+        total = np.zeros((4, 4))
+        rows = 12 if correct_d else 8
+        for k in range(len(t)):
+            e = target - x[max(k - 1, 0)]
+            total += np.outer(m[8:], m[8:]) + P[8:, 8:]
+            m = F @ m
+            m[4:8] += dt * eta * k_p * D * (w0.T @ e)
+            P = F @ P @ F.T + Q
+            if k == 0:
+                continue
+            K = P[:, 0:4] @ np.linalg.inv(P[0:4, 0:4] + R)
+            m[:rows] = m[:rows] + K[:rows] @ (z_obs[k] - m[0:4])
+            P = P - K @ P[0:4, :]
+        return total
+
+    want = -dt * gamma * (w0 - W) @ second_moment(True)
     w_hat = w0[None].copy()
     coadapt_kernels.coadapt_trial(
         p, W, D, sigma_rad, 0.0, 1.0, np.ascontiguousarray(z_obs), np.ascontiguousarray(x), np.ones(len(t), np.int64),
@@ -283,22 +289,7 @@ def test_the_learning_sees_d_as_the_kalman_filter_of_z_s_and_d_does(session):
         0.9, np.zeros(6), 0.0, 0.0, w0.reshape(8), True, False, np.full(4, np.nan), np.zeros(1))
     got = w_hat[0] - w0
     np.testing.assert_allclose(got, want, rtol=1e-3, atol=1e-6 * np.abs(want).max())
-    # the same sum with d's mean from the filtered s alone (not corrected by the observations)
-    m = np.concatenate([z_obs[0], np.zeros(8)])
-    P = np.zeros((12, 12))
-    P[0:4, 0:4] = R
-    lagged = np.zeros((4, 4))
-    for k in range(len(t)):
-        e = target - x[max(k - 1, 0)]
-        lagged += np.outer(m[8:], m[8:]) + P[8:, 8:]
-        m = F @ m
-        m[4:8] += dt * eta * k_p * D * (w0.T @ e)
-        P = F @ P @ F.T + Q
-        if k == 0:
-            continue
-        K = P[:, 0:4] @ np.linalg.inv(P[0:4, 0:4] + R)
-        m[0:8] = m[0:8] + K[0:8] @ (z_obs[k] - m[0:4])
-        P = P - K @ P[0:4, :]
+    lagged = second_moment(False)
     assert np.max(np.abs(-dt * gamma * (w0 - W) @ lagged - want)) > 100 * np.max(np.abs(got - want))
 
 
