@@ -5,7 +5,7 @@ filters them after a warm-up (numba compiled and cached). Printed: samples per s
 multiple of real time (100 samples/s) of the fixed filter and of the co-adapted one's
 sequential kernel (what it runs after its start). Acceptance for the co-adapted filter at
 N = 2000: >= 2000 samples/s (20 x real time). Then the tempered start of the co-adapted filter
-(``--start-trials`` trials, :mod:`core.filter.tempered_start`, on by default): the seconds each
+(``--start-trials`` trials, :mod:`core.filter.tempered_start`, an option): the seconds each
 of its trials takes against the trial's own duration, and the lag the estimate has behind the
 session when the start ends. Run on a quiet machine; under load the figures drop.
 

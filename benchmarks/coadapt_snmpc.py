@@ -9,7 +9,7 @@ both. Printed per participant and seed: the trial at which the true FME first fa
 --threshold (or "not reached"), the final true FME and how many decisions the fallback made
 (a plan late for its deadline; it should be 0, else the run measures the fallback).
 
-    python benchmarks/coadapt_snmpc.py [--presets default,kamboj2024-s04] [--seeds 2]
+    python benchmarks/coadapt_snmpc.py [--presets default,kamboj2024-s04] [--seeds 2] [--first-seed 1]
         [--trials 480] [--threshold 0.3] [--particles 500] [--horizon 3]
 """
 from __future__ import annotations
@@ -32,6 +32,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--presets", default="default,kamboj2024-s04")
     ap.add_argument("--seeds", type=int, default=2)
+    ap.add_argument("--first-seed", type=int, default=1)
     ap.add_argument("--trials", type=int, default=480)
     ap.add_argument("--threshold", type=float, default=0.3)
     ap.add_argument("--particles", type=int, default=500)
@@ -42,7 +43,7 @@ def main():
     settings = FilterSettings(n_particles=args.particles)
     results = {}
     for name in args.presets.split(","):
-        for seed in range(1, args.seeds + 1):
+        for seed in range(args.first_seed, args.first_seed + args.seeds):
             config = resolve({"session.seed": seed, "session.model": name, "session.curriculum": "snmpc",
                               "curriculum.settings": {"horizon": args.horizon},
                               "protocol.blocks": max(1, args.trials // 60),

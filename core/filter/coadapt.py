@@ -140,8 +140,10 @@ class CoadaptSettings:
     perceptual noise adds, module coadapt_kernels) instead of from a private noise draw per
     particle, which the weights would punish as W_hat jitter (False: the fixed filter's noisy
     learning, for comparison); start_trials: the first trials sampled by the tempered start
-    (:mod:`core.filter.tempered_start`; default 2; 0: the sequential filter from the first
-    sample; needs expected_learning; docs/estimation.md);
+    (:mod:`core.filter.tempered_start`; 0, the default: the sequential filter from the first
+    sample; on simulated participants 2 makes the band far better, but its minutes of lag make
+    a planning curriculum fall back while it runs, and on the real participant of
+    ../shared/data the estimate then rises once: docs/estimation.md; needs expected_learning);
     start_moves: Metropolis-Hastings steps per temperature of that start (>= 1);
     trial_drift: SD of the random step of every W_hat entry at a trial's start (>= 0), in
     place of FilterSettings.trial_drift, which stays the fixed filter's (0.003): the spread the
@@ -155,7 +157,7 @@ class CoadaptSettings:
     outlier_prob: float = 0.01
     outlier_rad: float = 1.0
     expected_learning: bool = True
-    start_trials: int = 2
+    start_trials: int = 0
     start_moves: int = 2
     trial_drift: float = 0.001
 

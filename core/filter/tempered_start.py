@@ -1,8 +1,9 @@
 """The co-adapted filter's first trials, sampled by an SMC sampler with adaptive tempering.
 
-On by default (``[estimator] coadapt_start_trials = 2``; 0 turns it off): on simulated
-participants it makes the band far more honest, and since ``d`` is in the Kalman state the
-estimate follows the real participant of ../shared/data as well as without it
+An option (``[estimator] coadapt_start_trials``, 0 by default): on simulated participants it
+makes the band far more honest; but the estimates of its trials come minutes late, during which
+a curriculum that plans on the belief (SNMPC) falls back, and on the real participant of
+../shared/data the estimate then rises once, where without it it never does
 (docs/estimation.md).
 
 Why: the first trial fixes the combinations of parameters and W_hat(0) that the command law sees

@@ -116,6 +116,4 @@ def test_bad_start_settings_raise():
         CoadaptSettings(start_trials=1.5)
     with pytest.raises(EstimatorError, match="expected_learning"):
         CoadaptSettings(expected_learning=False, start_trials=1)
-    with pytest.raises(EstimatorError, match="expected_learning"):
-        CoadaptSettings(expected_learning=False)  # the default start needs the expected learning
-    assert CoadaptSettings(expected_learning=False, start_trials=0).start_trials == 0
+    assert CoadaptSettings(expected_learning=False).start_trials == 0  # off by default

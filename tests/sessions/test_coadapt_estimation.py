@@ -116,15 +116,16 @@ def test_too_few_particles_for_coadaptation_are_logged_once(session_file, tmp_pa
 
 
 def test_the_tempered_start_is_logged_for_each_of_its_trials(session_file, tmp_path):
-    """Its trials' estimates come late: the event log says so, with the time each took (on by
-    default, 2 trials); with coadapt_start_trials = 0 it is not mentioned."""
-    start = [m for m in read_session(session_file).tables["events"]["message"] if "tempered start" in m]
+    """Its trials' estimates come late: the event log says so, with the time each took; off
+    (the default), it is not mentioned."""
+    assert not any("tempered start" in m for m in read_session(session_file).tables["events"]["message"])
+    cfg = config(**{"estimator.coadapt_start_trials": 2, "protocol.blocks": 1, "protocol.trials_per_block": 3})
+    path = tmp_path / "start.h5"
+    assert build_simulated(cfg, path, estimator=make_estimator(cfg)).runner.run() == "completed"
+    events = read_session(path).tables["events"]
+    start = [m for m in events["message"] if "tempered start" in m]
     assert [m.split(":")[1].strip() for m in start] == ["tempered start, trial 1 of 2", "tempered start, trial 2 of 2"]
     assert all(" temperatures in " in m for m in start)
-    cfg = config(**{"estimator.coadapt_start_trials": 0, "protocol.blocks": 1, "protocol.trials_per_block": 3})
-    path = tmp_path / "sequential.h5"
-    assert build_simulated(cfg, path, estimator=make_estimator(cfg)).runner.run() == "completed"
-    assert not any("tempered start" in m for m in read_session(path).tables["events"]["message"])
 
 
 def test_an_interrupted_coadapted_session_resumes_with_its_parameter_cloud(tmp_path, monkeypatch):
