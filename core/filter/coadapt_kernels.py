@@ -66,7 +66,7 @@ import math
 import numpy as np
 from numba import njit
 
-from core.filter.kernels import (DD, SD, SS, ZD, ZS, ZZ, block_bounds, block_count, counted, ess_of,
+from core.filter.kernels import (DD, ZD, ZS, ZZ, block_bounds, block_count, counted, downdate_cov, ess_of,
                                  normalized_weights, predict_cov, resample_cloud, sample_seed, weighted_w_stats)
 from core.model import A, DT, ETA, GAMMA, K_P, MU, SIGMA_Q, SIGMA_U, synergy_step
 from core.random import normal, seed_state
@@ -464,12 +464,7 @@ def coadapt_trial(fixed, W, D, sigma_rad, outlier_prob, outlier_rad, z_obs, x_ob
                 z[i, j] += beta * inn * u_z
                 s[i, j] += beta * inn * u_s
                 d[i, j] += beta * inn * u_d  # d is a filter of the past s, which inn corrects too
-                c[ZZ] -= kappa * u_z * u_z
-                c[ZS] -= kappa * u_z * u_s
-                c[ZD] -= kappa * u_z * u_d
-                c[SS] -= kappa * u_s * u_s
-                c[SD] -= kappa * u_s * u_d
-                c[DD] -= kappa * u_d * u_d
+                downdate_cov(c, kappa * u_z, kappa * u_s, kappa * u_d)
         if out_mean > 0.5 * wsum:
             n_out += 1
         e = ess_of(logw)

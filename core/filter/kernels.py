@@ -312,6 +312,20 @@ def predict_cov(c, dt, dec, b, q_s, q_d):
 
 
 @njit(cache=True, nogil=True)
+def downdate_cov(c, g_z, g_s, g_d):
+    """A synergy's covariance ``c`` (6, :data:`ZZ` ...) after an observation of z, in place:
+    ``P <- P - g u^T`` along ``u = P[:, z] = (P_zz, P_zs, P_zd)``, the gain ``g = (g_z, g_s,
+    g_d)`` being ``u / S`` for the plain Kalman update (a multiple of u for the mixture's)."""
+    u_z, u_s, u_d = c[ZZ], c[ZS], c[ZD]
+    c[ZZ] -= g_z * u_z
+    c[ZS] -= g_z * u_s
+    c[ZD] -= g_z * u_d
+    c[SS] -= g_s * u_s
+    c[SD] -= g_s * u_d
+    c[DD] -= g_d * u_d
+
+
+@njit(cache=True, nogil=True)
 def _advance_block(lo, hi, g, first, n_steps, p, trial_drift, W, D, z_first, e0, e1, observed, y,
                    inv_s, pdd, w_hat, s, d, z, logw, ll):
     """One sample of :func:`filter_trial` for the particles ``lo`` to ``hi`` (one block), with
@@ -569,15 +583,7 @@ def _make_filter_trial(loop):
                 s1 += block_s1[b]
                 s2 += block_s2[b]
             for j in range(4):
-                # P <- (I - K H) P = P - u u^T / S along u = P[:, z]
-                c = pc[j]
-                u_z, u_s, u_d = c[ZZ], c[ZS], c[ZD]
-                c[ZZ] -= gain_z[j] * u_z
-                c[ZS] -= gain_z[j] * u_s
-                c[ZD] -= gain_z[j] * u_d
-                c[SS] -= gain_s[j] * u_s
-                c[SD] -= gain_s[j] * u_d
-                c[DD] -= gain_d[j] * u_d
+                downdate_cov(pc[j], gain_z[j], gain_s[j], gain_d[j])  # P <- (I - K H) P
             e = s1 * s1 / s2
             if e < min_ess:
                 min_ess = e
