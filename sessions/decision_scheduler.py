@@ -7,7 +7,10 @@ starts, waiting at most the deadline (``protocol.decision_deadline_s``, seconds)
 is late, fails or returns something that is not an admissible :class:`Decision` is replaced by
 its ``fallback`` curriculum (loaded from the registry; "random" is the last resort), and the
 decision is marked as a fallback. Calls to the plugin never overlap: while a late call still
-runs, later trials get the fallback at once (:attr:`DecisionScheduler.running_late`).
+runs, later plans wait for it (:attr:`DecisionScheduler.running_late`). In real time such a
+trial gets the fallback at once, since the trial it was planned beside has already given the
+late call its seconds; on a virtual clock, where that trial took milliseconds, it first waits
+that trial's glove time for the late call, as the trial would have in real time.
 """
 from __future__ import annotations
 
@@ -55,7 +58,7 @@ class DecisionScheduler:
     @property
     def running_late(self) -> bool:
         """True while a curriculum call that missed its deadline still runs: until it returns,
-        later plans cannot start and their trials get the fallback at once."""
+        later plans cannot start, and their trials get the fallback (see :meth:`take`)."""
         late = self._late
         return late is not None and not late.done()
 
@@ -100,7 +103,15 @@ class DecisionScheduler:
         that duration on top of the deadline, and the planner (and the filter whose belief it
         waits for) has the time it would have had in real time. Without it a co-adapted filter
         at 4000 particles (about 80 ms a trial) fell behind the virtual game, and every later
-        plan waited for its belief past the deadline: 58 of 60 SNMPC decisions were fallbacks."""
+        plan waited for its belief past the deadline: 58 of 60 SNMPC decisions were fallbacks.
+
+        While an earlier late call still runs, this plan has not started. In real time the
+        trial beside which it was queued has already given that call its seconds, so the trial
+        gets the fallback at once. On a virtual clock the wait first gives the late call that
+        trial's glove time; if it returns within it, this plan runs with what is left of the
+        deadline plus that time. Without that wait, the trials given the fallback took
+        milliseconds, the game ran ahead of a lagging filter for good, and 478 of 480 SNMPC
+        decisions were fallbacks (the co-adapted filter's tempered start, 2026-12-25)."""
         t = time.perf_counter()
         if future is None:
             future = self.submit(k, current, deferred=False)
@@ -110,9 +121,13 @@ class DecisionScheduler:
         name = self.curriculum.name
         fallback = self.curriculum.fallback
         try:
-            if self.running_late and future.cancel():
+            if self.running_late:
+                self._wait(self._late, planned_beside_s)  # at once in real time (0 s)
+                if self.running_late and future.cancel():
+                    raise cf.TimeoutError
+            if not self._wait(future, deadline - (time.perf_counter() - t)):
                 raise cf.TimeoutError
-            decision, planning_ms = self._result(future, deadline)
+            decision, planning_ms = future.result()
             if not isinstance(decision, Decision) or decision.chosen not in admissible(current):
                 raise PluginError(f"returned {decision!r}, not a Decision among {admissible(current)}")
         except cf.TimeoutError:
@@ -150,16 +165,18 @@ class DecisionScheduler:
                          f"({type(exc).__name__}: {exc}); a random target was used")
         return random_decision(current, context.seed, fallback=True)
 
-    def _result(self, future: cf.Future, timeout: float):
-        """``future.result(timeout)``, waiting in slices of 0.1 s so that an abort is honoured."""
+    def _wait(self, future: cf.Future, timeout: float) -> bool:
+        """Wait at most ``timeout`` (s) for ``future`` to be done, in slices of 0.1 s so that an
+        abort is honoured; whether it is done."""
         end = time.monotonic() + timeout
         while True:
             self.check_abort()
-            try:
-                return future.result(timeout=max(0.0, min(0.1, end - time.monotonic())))
-            except cf.TimeoutError:
-                if time.monotonic() >= end:
-                    raise
+            if future.done():
+                return True
+            left = end - time.monotonic()
+            if left <= 0:
+                return False
+            cf.wait((future,), timeout=min(0.1, left))
 
     def _plan_all(self) -> None:
         """The planner thread: runs the queued plans one after another until :meth:`shutdown`."""

@@ -172,7 +172,8 @@ class SessionRunner:
     @property
     def plan_running_late(self) -> bool:
         """True while a curriculum call that missed its deadline still runs: until it returns,
-        later plans cannot start and their trials get the fallback at once."""
+        later plans cannot start, and their trials get the fallback
+        (:meth:`sessions.decision_scheduler.DecisionScheduler.take`)."""
         return self.decisions.running_late
 
     @property

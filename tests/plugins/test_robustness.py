@@ -107,8 +107,10 @@ def test_a_slow_plugin_misses_the_deadline_and_its_late_answer_is_dropped(tmp_pa
     warnings = [m for k, m in events(d) if k == "warning"]
     assert any(f"missed the 0.2 s deadline (plus the {beside_ms / 1e3:.2f} s of the trial it was planned "
                "beside) for trial 3" in m for m in warnings)
-    # the trials after it may have been given up while the late call ran, never waited out
-    assert (dec["waited_ms"][3:] < 400).all()
+    # the trials after it waited at most for the late call during the glove time of the trial
+    # beside which they were planned, and for their own plan within the deadline: never the 1.6 s
+    beside_later_ms = 1e3 * d.tables["trials"]["duration"][2:-1]
+    assert (dec["waited_ms"][3:] < beside_later_ms + 200 + 300).all()
 
 
 def test_a_hung_plugin_does_not_make_every_later_trial_wait_the_deadline(tmp_path):
@@ -129,8 +131,9 @@ def test_a_hung_plugin_does_not_make_every_later_trial_wait_the_deadline(tmp_pat
             while runner[0].plan_running_late and time.monotonic() < end:
                 time.sleep(0.005)
 
-    session = build_simulated(resolve({**SMALL, "protocol.decision_deadline_s": 0.3}),
-                              tmp_path / "s.h5", subscribers=((DecisionMade, release_after_trial_5),))
+    # trials of at most 1 s of glove time, which trials 4 and 5 wait for the hung call
+    config = resolve({**SMALL, "protocol.decision_deadline_s": 0.3, "protocol.max_trial_s": 1.0})
+    session = build_simulated(config, tmp_path / "s.h5", subscribers=((DecisionMade, release_after_trial_5),))
     session.runner.curriculum = Scripted({2}, hang)
     runner.append(session.runner)
     try:
@@ -140,9 +143,13 @@ def test_a_hung_plugin_does_not_make_every_later_trial_wait_the_deadline(tmp_pat
     d = read_session(tmp_path / "s.h5")
     dec = check_complete(status, d)
     assert dec["fallback"][2] == 1 and dec["waited_ms"][2] > 280
-    # trials 4 and 5 were given up at once (the hung call blocks the planner), not after 0.3 s
+    # trials 4 and 5 were given up (the hung call blocks the planner) after waiting for it the
+    # glove time of the trial beside which they were planned (what that trial gives it in real
+    # time, where they would get the fallback at once), not that plus the 0.3 s deadline
     assert dec["fallback"][3] == 1 and dec["fallback"][4] == 1
-    assert (dec["waited_ms"][3:5] < 250).all()  # well below the 0.3 s deadline
+    beside_ms = 1e3 * d.tables["trials"]["duration"][2:4]
+    assert (dec["waited_ms"][3:5] >= beside_ms - 1).all()
+    assert (dec["waited_ms"][3:5] < beside_ms + 250).all()  # well below it plus the deadline
     busy = [m for k, m in events(d) if "still busy" in m]
     assert len(busy) == 2 and "trial 4" in busy[0]
     assert dec["fallback"][5] == 0  # released: planning is back
