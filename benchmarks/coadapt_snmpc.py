@@ -10,7 +10,7 @@ both. Printed per participant and seed: the trial at which the true FME first fa
 (a plan late for its deadline; it should be 0, else the run measures the fallback).
 
     python benchmarks/coadapt_snmpc.py [--presets default,kamboj2024-s04] [--seeds 2] [--first-seed 1]
-        [--trials 480] [--threshold 0.3] [--particles 500] [--horizon 3]
+        [--trials 480] [--threshold 0.3] [--particles 500] [--horizon 3] [--start-trials 0]
 """
 from __future__ import annotations
 
@@ -37,10 +37,13 @@ def main():
     ap.add_argument("--threshold", type=float, default=0.3)
     ap.add_argument("--particles", type=int, default=500)
     ap.add_argument("--horizon", type=int, default=3)
+    ap.add_argument("--start-trials", type=int, default=CoadaptSettings().start_trials,
+                    help="the co-adapted filter's tempered start (trials; 0: none)")
     args = ap.parse_args()
     pooled = mean_model(list(POPULATION))
     prior = population_prior(POPULATION)
     settings = FilterSettings(n_particles=args.particles)
+    coadapt = CoadaptSettings(start_trials=args.start_trials)
     results = {}
     for name in args.presets.split(","):
         for seed in range(args.first_seed, args.first_seed + args.seeds):
@@ -49,7 +52,7 @@ def main():
                               "protocol.blocks": max(1, args.trials // 60),
                               "protocol.trials_per_block": min(60, args.trials)})
             for tag, est in (("fixed", ParticleFilterEstimator(pooled, settings)),
-                             ("coadapt", ParticleFilterEstimator(pooled, settings, CoadaptSettings(), prior))):
+                             ("coadapt", ParticleFilterEstimator(pooled, settings, coadapt, prior))):
                 run = run_without_file(config, est)
                 fme = run["fme"]
                 below = np.flatnonzero(fme < args.threshold)
