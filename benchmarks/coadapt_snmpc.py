@@ -28,6 +28,16 @@ from sessions.simulate import run_without_file
 from filter_accuracy import mean_model  # noqa: E402  (benchmarks/ is on sys.path)
 
 
+def fallback_summary(fallback) -> str:
+    """How many decisions the fallback made and in which trials (1-based), e.g. "3 (trials 1 to 2, 40)"."""
+    trials = np.flatnonzero(fallback) + 1
+    if not len(trials):
+        return "0"
+    runs = np.split(trials, np.flatnonzero(np.diff(trials) > 1) + 1)
+    return f"{len(trials)} (trials " + ", ".join(
+        str(r[0]) if len(r) == 1 else f"{r[0]} to {r[-1]}" for r in runs) + ")"
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--presets", default="default,kamboj2024-s04")
@@ -60,7 +70,7 @@ def main():
                 results.setdefault((name, tag), []).append(reached)
                 print(f"{name} seed {seed} {tag}: trials to FME {args.threshold:g} "
                       f"{reached if reached else 'not reached'}, final FME {fme[-1]:.3f}, "
-                      f"fallback decisions {int(run['fallback'].sum())}", flush=True)
+                      f"fallback decisions {fallback_summary(run['fallback'])}", flush=True)
     print(f"\n| participant | fixed mean model: trials to FME {args.threshold:g} | co-adapted |")
     print("| --- | --- | --- |")
     for name in args.presets.split(","):
