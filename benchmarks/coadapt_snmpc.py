@@ -10,7 +10,8 @@ both. Printed per participant and seed: the trial at which the true FME first fa
 (a plan late for its deadline; it should be 0, else the run measures the fallback).
 
     python benchmarks/coadapt_snmpc.py [--presets default,kamboj2024-s04] [--seeds 2] [--first-seed 1]
-        [--trials 480] [--threshold 0.3] [--particles 500] [--horizon 3] [--start-trials 0]
+        [--trials 480] [--threshold 0.3] [--particles 500] [--horizon 3]
+        [the co-adapted filter's tuning and prior options of coadapt_accuracy.py, e.g. --start-trials 2]
 """
 from __future__ import annotations
 
@@ -18,14 +19,13 @@ import argparse
 
 import numpy as np
 
-from core.filter import FilterSettings
-from core.filter.coadapt import CoadaptSettings
 from sessions.config import resolve
 from sessions.config import POPULATION
-from sessions.estimation import ParticleFilterEstimator, population_prior
+from sessions.estimation import ParticleFilterEstimator
 from sessions.simulate import run_without_file
 
-from filter_accuracy import mean_model  # noqa: E402  (benchmarks/ is on sys.path)
+from coadapt_accuracy import add_coadapt_arguments, prior_from, settings_from  # noqa: E402  (benchmarks/ is on sys.path)
+from filter_accuracy import mean_model  # noqa: E402
 
 
 def fallback_summary(fallback) -> str:
@@ -47,13 +47,11 @@ def main():
     ap.add_argument("--threshold", type=float, default=0.3)
     ap.add_argument("--particles", type=int, default=500)
     ap.add_argument("--horizon", type=int, default=3)
-    ap.add_argument("--start-trials", type=int, default=CoadaptSettings().start_trials,
-                    help="the co-adapted filter's tempered start (trials; 0: none)")
+    add_coadapt_arguments(ap)
     args = ap.parse_args()
     pooled = mean_model(list(POPULATION))
-    prior = population_prior(POPULATION)
-    settings = FilterSettings(n_particles=args.particles)
-    coadapt = CoadaptSettings(start_trials=args.start_trials)
+    prior = prior_from(args)
+    settings, coadapt = settings_from(args)
     results = {}
     for name in args.presets.split(","):
         for seed in range(args.first_seed, args.first_seed + args.seeds):
