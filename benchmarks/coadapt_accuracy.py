@@ -138,6 +138,8 @@ def add_coadapt_arguments(ap):
     ap.add_argument("--trial-drift", type=float, default=st.trial_drift,
                     help="SD of the random step of every W_hat entry per trial, the fixed filter's")
     ap.add_argument("--coadapt-drift", type=float, default=co.trial_drift, help="the same, the co-adapted filter's")
+    ap.add_argument("--island-size", type=int, default=co.island_size,
+                    help="particles per island of the co-adapted filter (0: one cloud of all)")
     add_prior_arguments(ap)
 
 
@@ -147,7 +149,8 @@ def settings_from(args, **filter_settings):
     settings = FilterSettings(n_particles=args.particles, trial_drift=args.trial_drift, **filter_settings)
     co = CoadaptSettings(learn=tuple(args.learn.split(",")), discount=args.discount, spread_floor=args.spread_floor,
                          gauge_floor=args.gauge_floor, outlier_prob=args.outlier_prob, outlier_rad=args.outlier_rad,
-                         start_trials=args.start_trials, trial_drift=args.coadapt_drift)
+                         start_trials=args.start_trials, trial_drift=args.coadapt_drift,
+                         island_size=args.island_size)
     return settings, co
 
 

@@ -59,6 +59,7 @@ BOUNDS = {
     "estimator.coadapt_start_trials": (int, 0, 100, False),
     "estimator.coadapt_start_moves": (int, 1, 100, False),
     "estimator.coadapt_trial_drift": (float, 0.0, 1.0, False),
+    "estimator.coadapt_island_size": (int, 0, 100000, False),
 }
 
 
@@ -109,7 +110,7 @@ COADAPT_FIELDS = {"coadapt_params": "learn", "coadapt_discount": "discount",
                   "coadapt_spread_floor": "spread_floor", "coadapt_gauge_floor": "gauge_floor",
                   "outlier_prob": "outlier_prob", "outlier_rad": "outlier_rad",
                   "coadapt_start_trials": "start_trials", "coadapt_start_moves": "start_moves",
-                  "coadapt_trial_drift": "trial_drift"}
+                  "coadapt_trial_drift": "trial_drift", "coadapt_island_size": "island_size"}
 
 
 def _estimator_schema() -> tuple[dict, dict]:

@@ -28,6 +28,7 @@ Keys of ``[estimator]`` (defaults in resources/default_config.toml; docs/estimat
 | coadapt_start_trials | first trials sampled by the tempered start (SMC sampler with MH moves; 0: none) |
 | coadapt_start_moves | Metropolis-Hastings steps per temperature of that start |
 | coadapt_trial_drift | the co-adapted filter's trial_drift (trial_drift stays the fixed filter's) |
+| coadapt_island_size | particles per island: the cloud is particles // this independent filters, pooled (0: one) |
 """
 from __future__ import annotations
 

@@ -148,7 +148,12 @@ class CoadaptSettings:
     trial_drift: SD of the random step of every W_hat entry at a trial's start (>= 0), in
     place of FilterSettings.trial_drift, which stays the fixed filter's (0.003): the spread the
     drift leaves sets a floor under the cloud's FME, and a third of it lets the estimate follow
-    the real participant's learning (docs/estimation.md, "The trial drift sets a floor")."""
+    the real participant's learning (docs/estimation.md, "The trial drift sets a floor");
+    island_size: particles per island (>= 0): the cloud of N is N // island_size independent
+    filters (at least one; 0: one of all N), pooled with equal mass (island particle model,
+    docs/estimation.md "Islands"): one cloud settles its parameters by Monte Carlo accident in
+    the first trials and its band then misses, while the pool's band holds that accident's
+    spread too."""
 
     learn: tuple = LEARNED
     discount: float = 0.9
@@ -160,6 +165,7 @@ class CoadaptSettings:
     start_trials: int = 0
     start_moves: int = 2
     trial_drift: float = 0.001
+    island_size: int = 1000
 
     def __post_init__(self):
         unknown = [p for p in self.learn if p not in PARAM_NAMES]
@@ -178,7 +184,7 @@ class CoadaptSettings:
             raise EstimatorError(f"outlier_rad must be a finite number > 0 (rad), got {self.outlier_rad!r}")
         if not (np.isfinite(self.trial_drift) and self.trial_drift >= 0):
             raise EstimatorError(f"trial_drift must be a finite number >= 0, got {self.trial_drift!r}")
-        for key, least in (("start_trials", 0), ("start_moves", 1)):
+        for key, least in (("start_trials", 0), ("start_moves", 1), ("island_size", 0)):
             value = getattr(self, key)
             if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= least):
                 raise EstimatorError(f"{key} must be an integer >= {least}, got {value!r}")
@@ -186,6 +192,10 @@ class CoadaptSettings:
             raise EstimatorError("the tempered start (start_trials > 0) needs expected_learning: with a "
                                  "private noise draw per particle the likelihood of a trial is not a function "
                                  "of the parameters; set start_trials = 0")
+
+    def islands(self, n_particles: int) -> int:
+        """How many islands a cloud of ``n_particles`` makes: n_particles // island_size, at least 1."""
+        return max(1, n_particles // self.island_size) if self.island_size else 1
 
     @property
     def gauge_spread(self) -> float:
@@ -233,6 +243,9 @@ class CoadaptiveFilter(ParticleFilter):
         self.prior = prior
         self.coadapt = coadapt
         n = settings.n_particles
+        edges = np.linspace(0, n, coadapt.islands(n) + 1).astype(int)
+        #: the particles of each island (contiguous rows of the cloud's arrays)
+        self.islands = [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
         rng = np.random.default_rng(np.random.SeedSequence([int(seed), 2]))
         theta = prior.sample(n, rng)
         own = np.log(np.maximum(params.as_array()[:N_THETA], _TINY))
@@ -273,14 +286,19 @@ class CoadaptiveFilter(ParticleFilter):
             w_hat = self._w_hat.copy()
             theta = self._theta.copy()
             logw = self._logw.copy()
-        n_res, n_rec, n_miss, min_ess, n_out = coadapt_trial(
+        stats = np.array([coadapt_trial(
             self._p, self.W, self.D, st.sigma_rad, float(co.outlier_prob), float(co.outlier_rad), z_obs, x, steps,
-            np.asarray(target, dtype=float), w_hat, theta, logw, np.uint64(trial_seed(self.seed, trial)),
-            co.trial_drift, st.resample_below * st.n_particles, st.roughening, st.roughening_floor,
-            co.shrink, co.floors(), co.gauge_spread, st.reseed_std, self.w_hat0.reshape(8),
-            co.expected_learning, True, np.full(4, np.nan), np.zeros(1))
-        est = self._summarise(trial, w_hat, logw, (ess_of(logw), n_res, n_rec, n_miss, min_ess),
-                              theta, n_out)
+            np.asarray(target, dtype=float), w_hat[isl], theta[isl], logw[isl],
+            np.uint64(trial_seed(self.seed, trial, i)), co.trial_drift, st.resample_below * (isl.stop - isl.start),
+            st.roughening, st.roughening_floor, co.shrink, co.floors(), co.gauge_spread, st.reseed_std,
+            self.w_hat0.reshape(8), co.expected_learning, True, np.full(4, np.nan), np.zeros(1))
+            for i, isl in enumerate(self.islands)])
+        n_res, n_rec = stats[:, 0].sum(), stats[:, 1].sum()
+        # every island sees the same samples; the pool's ESS is M^2 / sum(1 / ESS_i) for M islands
+        # of equal mass, so this bound from each island's smallest ESS is the pool's smallest at most
+        n_miss, min_ess = stats[0, 2], len(self.islands) ** 2 / np.sum(1.0 / np.maximum(stats[:, 3], 1e-300))
+        est = self._summarise(trial, w_hat, logw, (0.0, n_res, n_rec, n_miss, min_ess), theta,
+                              round(stats[:, 4].mean()))
         with self._lock:
             self._w_hat = w_hat
             self._theta = theta
@@ -306,11 +324,21 @@ class CoadaptiveFilter(ParticleFilter):
                 self._start = None
         return est
 
+    def _weights(self, logw) -> np.ndarray:
+        """The pool's normalised weights (N): each island's own, times 1 / islands. An island
+        whose weights are all 0 has none (the others share its mass)."""
+        weights = np.zeros(len(logw))
+        for isl in self.islands:
+            if np.isfinite(logw[isl]).any():
+                normalized_weights(logw[isl], weights[isl])
+        return weights / weights.sum()
+
     def _summarise(self, trial, w_hat, logw, stats, theta=None, outliers=0) -> CoadaptEstimate:
+        weights = self._weights(logw)
+        with np.errstate(divide="ignore"):
+            stats = (ess_of(np.log(weights)), *stats[1:])  # the pool's ESS
         base = super()._summarise(trial, w_hat, logw, stats)
         theta = self._theta if theta is None else theta
-        weights = np.empty(len(logw))
-        normalized_weights(logw, weights)
         values = np.exp(theta)
         lo = [weighted_quantile(values[:, a], weights, 0.05) for a in range(N_THETA)]
         hi = [weighted_quantile(values[:, a], weights, 0.95) for a in range(N_THETA)]
@@ -324,9 +352,7 @@ class CoadaptiveFilter(ParticleFilter):
             w_hat = self._w_hat.copy()
             theta = self._theta.copy()
             logw = self._logw.copy()
-        weights = np.empty(len(logw))
-        normalized_weights(logw, weights)
-        return w_hat, np.exp(theta), weights
+        return w_hat, np.exp(theta), self._weights(logw)
 
     def checkpoint(self) -> dict[str, np.ndarray]:
         """:meth:`ParticleFilter.checkpoint` plus ``log_params`` (N x 6)."""

@@ -199,9 +199,11 @@ def prior_cloud(settings: FilterSettings, w_hat0, W, rng) -> np.ndarray:
     return centres + settings.prior_std * rng.standard_normal((n, 2, 4))
 
 
-def trial_seed(seed: int, trial: int) -> int:
-    """The 64-bit seed of trial ``trial`` in a session with seed ``seed``."""
-    return int(np.random.SeedSequence([int(seed), 3, int(trial)]).generate_state(1, np.uint64)[0])
+def trial_seed(seed: int, trial: int, island: int = 0) -> int:
+    """The 64-bit seed of trial ``trial`` in a session with seed ``seed`` (for the co-adapted
+    filter's island ``island`` > 0, :class:`core.filter.coadapt.CoadaptiveFilter`, its own)."""
+    entropy = [int(seed), 3, int(trial)] + ([int(island)] if island else [])
+    return int(np.random.SeedSequence(entropy).generate_state(1, np.uint64)[0])
 
 
 class ParticleFilter:
@@ -300,8 +302,7 @@ class ParticleFilter:
 
     def _summarise(self, trial, w_hat, logw, stats) -> FilterEstimate:
         ess, n_res, n_rec, n_miss, min_ess = stats
-        weights = np.empty(len(logw))
-        normalized_weights(logw, weights)
+        weights = self._weights(logw)
         mean = np.einsum("i,irc->rc", weights, w_hat)
         std = np.sqrt(np.einsum("i,irc->rc", weights, (w_hat - mean) ** 2))
         f = np.empty(len(logw))
@@ -333,9 +334,13 @@ class ParticleFilter:
         with self._lock:
             w_hat = self._w_hat.copy()
             logw = self._logw.copy()
+        return w_hat, self._weights(logw)
+
+    def _weights(self, logw) -> np.ndarray:
+        """The particles' normalised weights (N) of log weights ``logw`` (N)."""
         weights = np.empty(len(logw))
         normalized_weights(logw, weights)
-        return w_hat, weights
+        return weights
 
     # -- checkpoint ----------------------------------------------------------------------------
     def checkpoint(self) -> dict[str, np.ndarray]:

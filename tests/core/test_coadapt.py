@@ -16,7 +16,7 @@ from core.filter import coadapt_kernels
 from core.filter.coadapt_kernels import (cholesky_psd, floor_along_gauge, liu_west_move, mixture_gain,
                                           natural_params, outlier_mixture_logpdf, predict_cov,
                                           weighted_theta_stats)
-from core.filter.kernels import systematic_indices
+from core.filter.kernels import fme_cloud, systematic_indices
 from core.model import HMLParams, synergy_step
 from core.random import seed_state
 from tests.core.test_filter import PARAMS, W_HAT0, simulated_session
@@ -559,3 +559,34 @@ def test_every_coadapt_kernel_is_compiled_nogil_and_cached():
             raise AssertionError(f"{name} is not compiled")
         if isinstance(obj, CPUDispatcher) and obj.py_func.__module__ == mod.__name__:
             assert obj.targetoptions.get("nogil") and obj._cache.__class__.__name__ != "NullCache", name
+
+
+def test_islands_are_independent_filters_pooled_with_equal_mass(session):
+    """A cloud of 600 particles with island_size 200 is three filters: island 0 evolves exactly as a
+    one-island filter of its own 200 particles would (the other islands' weights never reach it),
+    and the pooled estimate gives each island a third of the mass, however unequal their
+    likelihoods."""
+    phi, W, C, data, _ = session
+    pooled = CoadaptiveFilter(WRONG, W_HAT0, phi, W, C, PRIOR, FilterSettings(n_particles=600),
+                              CoadaptSettings(island_size=200), seed=4)
+    alone = CoadaptiveFilter(WRONG, W_HAT0, phi, W, C, PRIOR, FilterSettings(n_particles=200),
+                             CoadaptSettings(island_size=0), seed=4)
+    assert [(s.start, s.stop) for s in pooled.islands] == [(0, 200), (200, 400), (400, 600)]
+    first = pooled.islands[0]
+    alone._w_hat, alone._theta = pooled._w_hat[first].copy(), pooled._theta[first].copy()
+    for k in range(6):
+        est = pooled.update(k, *data[k])
+        alone.update(k, *data[k])
+        np.testing.assert_array_equal(pooled._w_hat[first], alone._w_hat)
+        np.testing.assert_array_equal(pooled._theta[first], alone._theta)
+        w_hat, _, weights = pooled.params_cloud()
+        np.testing.assert_allclose([weights[s].sum() for s in pooled.islands], 1 / 3, rtol=1e-12)
+        # the pool's FME mean is the mean of the three islands' own weighted means
+        f = np.empty(600)
+        fme_cloud(w_hat, pooled.W, pooled.D, pooled.rrt, pooled.c_norm, f)
+        own = [np.exp(pooled._logw[s] - pooled._logw[s].max()) for s in pooled.islands]
+        means = [o @ f[s] / o.sum() for o, s in zip(own, pooled.islands)]
+        assert est.fme_mean == pytest.approx(np.mean(means), rel=1e-12)
+        # the pool's ESS is that of the equal-mass pool: 9 / sum(1 / ESS_i) for three islands
+        ess = [o.sum() ** 2 / (o ** 2).sum() for o in own]
+        assert est.ess == pytest.approx(9 / np.sum(1 / np.array(ess)), rel=1e-9)

@@ -33,9 +33,11 @@ def test_coadapt_is_off_by_default_and_reads_its_keys():
                                    "estimator.coadapt_discount": 0.9, "estimator.outlier_prob": 0.05,
                                    "estimator.outlier_rad": 0.7,
                                    "estimator.coadapt_gauge_floor": 0.3, "estimator.coadapt_start_trials": 3,
-                                   "estimator.coadapt_start_moves": 4, "estimator.coadapt_trial_drift": 0.002}))
+                                   "estimator.coadapt_start_moves": 4, "estimator.coadapt_trial_drift": 0.002,
+                                   "estimator.coadapt_island_size": 250}))
     assert est.coadapt.learn == ("gamma", "k_P") and est.coadapt.discount == 0.9
     assert est.coadapt.start_trials == 3 and est.coadapt.start_moves == 4 and est.coadapt.trial_drift == 0.002
+    assert est.coadapt.island_size == 250
     assert est.settings.trial_drift == FilterSettings().trial_drift  # the fixed filter's, unchanged
     assert est.coadapt.outlier_prob == 0.05 and est.coadapt.outlier_rad == 0.7 and est.coadapt.gauge_floor == 0.3
     # the prior is the spread of the six published fits, computed here independently
@@ -62,6 +64,8 @@ def test_coadapt_is_off_by_default_and_reads_its_keys():
     ("estimator.coadapt_start_moves", 0),
     ("estimator.coadapt_trial_drift", -0.01),
     ("estimator.coadapt_trial_drift", "small"),
+    ("estimator.coadapt_island_size", -1),
+    ("estimator.coadapt_island_size", 2.5),
     ("estimator.coadapt_population", ["kamboj2024-s01"]),
     ("estimator.coadapt_population", ["kamboj2024-s01", "nobody"]),
 ])
