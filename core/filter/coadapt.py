@@ -17,6 +17,8 @@ Pure numerics, like :mod:`core.filter.particle`; the runner's adapter is :mod:`s
 """
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -246,6 +248,8 @@ class CoadaptiveFilter(ParticleFilter):
         edges = np.linspace(0, n, coadapt.islands(n) + 1).astype(int)
         #: the particles of each island (contiguous rows of the cloud's arrays)
         self.islands = [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
+        #: threads that filter the islands side by side (:meth:`use_all_cores`), or None
+        self._threads = None
         rng = np.random.default_rng(np.random.SeedSequence([int(seed), 2]))
         theta = prior.sample(n, rng)
         own = np.log(np.maximum(params.as_array()[:N_THETA], _TINY))
@@ -255,6 +259,8 @@ class CoadaptiveFilter(ParticleFilter):
         self._theta = np.ascontiguousarray(theta)
         self._outliers = 0
         super().__init__(params, w_hat0, phi, W, C, settings, seed)
+        if settings.parallel:
+            self.use_all_cores()
         #: the tempered start while it lasts (its first coadapt.start_trials trials), then None
         self._start = None
         if coadapt.start_trials:
@@ -271,7 +277,14 @@ class CoadaptiveFilter(ParticleFilter):
         return self._start is not None
 
     def use_all_cores(self) -> None:
-        """Nothing to do: the co-adapted filter has one kernel, on one thread."""
+        """From the next trial on, filter the islands side by side, on one thread per core (at
+        most one per island; nothing changes with one island). The kernel releases the GIL and
+        each island writes its own rows, so the results are the same bits as on one thread.
+        Called for ``FilterSettings.parallel`` and by the runner's catch-up; safe to call from
+        another thread while :meth:`update` runs."""
+        if len(self.islands) > 1 and self._threads is None:
+            self._threads = ThreadPoolExecutor(min(len(self.islands), os.cpu_count() or 1),
+                                               thread_name_prefix="coadapt-islands")
 
     def update(self, trial: int, t, q, x, target) -> CoadaptEstimate:
         """Filter one trial (arguments as :meth:`ParticleFilter.update`)."""
@@ -286,13 +299,18 @@ class CoadaptiveFilter(ParticleFilter):
             w_hat = self._w_hat.copy()
             theta = self._theta.copy()
             logw = self._logw.copy()
-        stats = np.array([coadapt_trial(
-            self._p, self.W, self.D, st.sigma_rad, float(co.outlier_prob), float(co.outlier_rad), z_obs, x, steps,
-            np.asarray(target, dtype=float), w_hat[isl], theta[isl], logw[isl],
-            np.uint64(trial_seed(self.seed, trial, i)), co.trial_drift, st.resample_below * (isl.stop - isl.start),
-            st.roughening, st.roughening_floor, co.shrink, co.floors(), co.gauge_spread, st.reseed_std,
-            self.w_hat0.reshape(8), co.expected_learning, True, np.full(4, np.nan), np.zeros(1))
-            for i, isl in enumerate(self.islands)])
+        target = np.asarray(target, dtype=float)
+
+        def island(i, isl):
+            return coadapt_trial(
+                self._p, self.W, self.D, st.sigma_rad, float(co.outlier_prob), float(co.outlier_rad), z_obs, x,
+                steps, target, w_hat[isl], theta[isl], logw[isl], np.uint64(trial_seed(self.seed, trial, i)),
+                co.trial_drift, st.resample_below * (isl.stop - isl.start), st.roughening, st.roughening_floor,
+                co.shrink, co.floors(), co.gauge_spread, st.reseed_std, self.w_hat0.reshape(8),
+                co.expected_learning, True, np.full(4, np.nan), np.zeros(1))
+
+        threads = self._threads
+        stats = np.array(list((threads.map if threads else map)(island, range(len(self.islands)), self.islands)))
         n_res, n_rec = stats[:, 0].sum(), stats[:, 1].sum()
         # every island sees the same samples; the pool's ESS is M^2 / sum(1 / ESS_i) for M islands
         # of equal mass, so this bound from each island's smallest ESS is the pool's smallest at most

@@ -590,3 +590,25 @@ def test_islands_are_independent_filters_pooled_with_equal_mass(session):
         # the pool's ESS is that of the equal-mass pool: 9 / sum(1 / ESS_i) for three islands
         ess = [o.sum() ** 2 / (o ** 2).sum() for o in own]
         assert est.ess == pytest.approx(9 / np.sum(1 / np.array(ess)), rel=1e-9)
+
+
+def test_islands_side_by_side_give_the_same_bits(session):
+    """parallel = true runs the islands on threads (and the runner's catch-up switches to that
+    between trials): every estimate and the cloud are bit for bit those of one thread."""
+    phi, W, C, data, _ = session
+    make = lambda parallel: CoadaptiveFilter(WRONG, W_HAT0, phi, W, C, PRIOR,  # noqa: E731
+                                             FilterSettings(n_particles=600, parallel=parallel),
+                                             CoadaptSettings(island_size=200), seed=6)
+    serial, threaded, switched = make(False), make(True), make(False)
+    assert threaded._threads is not None and serial._threads is None
+    for k in range(5):
+        if k == 2:
+            switched.use_all_cores()
+        a, b, c = (f.update(k, *data[k]) for f in (serial, threaded, switched))
+        for other in (b, c):
+            assert (other.fme_mean, other.fme_lo, other.fme_hi) == (a.fme_mean, a.fme_lo, a.fme_hi)
+            np.testing.assert_array_equal(other.params_mean, a.params_mean)
+    for f in (threaded, switched):
+        np.testing.assert_array_equal(f._w_hat, serial._w_hat)
+        np.testing.assert_array_equal(f._theta, serial._theta)
+        np.testing.assert_array_equal(f._logw, serial._logw)
