@@ -245,9 +245,9 @@ class CoadaptiveFilter(ParticleFilter):
         self.prior = prior
         self.coadapt = coadapt
         n = settings.n_particles
-        edges = np.linspace(0, n, coadapt.islands(n) + 1).astype(int)
-        #: the particles of each island (contiguous rows of the cloud's arrays)
-        self.islands = [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
+        #: the particles of each island (contiguous rows of the cloud's arrays, as np.array_split cuts them)
+        self.islands = [slice(int(rows[0]), int(rows[-1]) + 1)
+                        for rows in np.array_split(np.arange(n), coadapt.islands(n))]
         #: threads that filter the islands side by side (:meth:`use_all_cores`), or None
         self._threads = None
         rng = np.random.default_rng(np.random.SeedSequence([int(seed), 2]))
