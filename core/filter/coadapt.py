@@ -313,7 +313,7 @@ class CoadaptiveFilter(ParticleFilter):
         stats = np.array(list((threads.map if threads else map)(island, range(len(self.islands)), self.islands)))
         n_res, n_rec = stats[:, 0].sum(), stats[:, 1].sum()
         # every island sees the same samples; the pool's ESS is M^2 / sum(1 / ESS_i) for M islands
-        # of equal mass, so this bound from each island's smallest ESS is the pool's smallest at most
+        # of equal mass, so the same of each island's smallest ESS is a lower bound of the pool's
         n_miss, min_ess = stats[0, 2], len(self.islands) ** 2 / np.sum(1.0 / np.maximum(stats[:, 3], 1e-300))
         est = self._summarise(trial, w_hat, logw, (0.0, n_res, n_rec, n_miss, min_ess), theta,
                               round(stats[:, 4].mean()))

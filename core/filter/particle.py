@@ -60,9 +60,9 @@ class FilterSettings:
     max_gap_steps: model steps taken at most for one gap in the time stamps (100 Hz steps);
     parallel: filter on numba's threads (all cores; :data:`core.filter.kernels.filter_trial_parallel`,
     the same bits as on one thread) where the threading layer allows it; the co-adapted filter
-    filters its islands side by side instead (CoadaptiveFilter.use_all_cores). Off by default: it pays only when nothing else needs
-    the cores (a lone filter over recorded data); beside a busy session thread it is slower
-    than one thread (docs/estimation.md).
+    filters its islands side by side instead (CoadaptiveFilter.use_all_cores). Off by default:
+    it pays only when nothing else needs the cores (a lone filter over recorded data); beside a
+    busy session thread it is slower than one thread (docs/estimation.md).
     """
 
     n_particles: int = 1000
