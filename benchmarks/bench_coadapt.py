@@ -47,11 +47,11 @@ def main():
     islands = CoadaptSettings(start_trials=0, island_size=args.island_size)
     one = CoadaptSettings(start_trials=0, island_size=0)
     on_all_cores = FilterSettings(n_particles=args.particles, parallel=True)
+    m = islands.islands(args.particles)
     make = {"fixed": lambda: ParticleFilter(*common, settings, seed=1),
-            f"co-adapted, {islands.islands(args.particles)} islands": lambda: CoadaptiveFilter(
-                *common, prior, settings, islands, seed=1),
+            f"co-adapted, {m} islands": lambda: CoadaptiveFilter(*common, prior, settings, islands, seed=1),
             "co-adapted, one cloud": lambda: CoadaptiveFilter(*common, prior, settings, one, seed=1),
-            f"co-adapted, {islands.islands(args.particles)} islands on all cores": lambda: CoadaptiveFilter(
+            f"co-adapted, {m} islands on all cores": lambda: CoadaptiveFilter(
                 *common, prior, on_all_cores, islands, seed=1)}
     print(f"{samples} samples in {len(trials)} trials, N = {args.particles}, load average "
           f"{os.getloadavg()[0]:.1f}")

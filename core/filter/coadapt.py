@@ -315,7 +315,7 @@ class CoadaptiveFilter(ParticleFilter):
         # every island sees the same samples; the pool's ESS is M^2 / sum(1 / ESS_i) for M islands
         # of equal mass, so the same of each island's smallest ESS is a lower bound of the pool's
         n_miss, min_ess = stats[0, 2], len(self.islands) ** 2 / np.sum(1.0 / np.maximum(stats[:, 3], 1e-300))
-        est = self._summarise(trial, w_hat, logw, (0.0, n_res, n_rec, n_miss, min_ess), theta,
+        est = self._summarise(trial, w_hat, logw, (np.nan, n_res, n_rec, n_miss, min_ess), theta,
                               round(stats[:, 4].mean()))
         with self._lock:
             self._w_hat = w_hat
@@ -352,10 +352,12 @@ class CoadaptiveFilter(ParticleFilter):
         return weights / weights.sum()
 
     def _summarise(self, trial, w_hat, logw, stats, theta=None, outliers=0) -> CoadaptEstimate:
+        """The pool's estimate; its ESS is computed here from the pooled weights (the first of
+        ``stats`` is ignored)."""
         weights = self._weights(logw)
         with np.errstate(divide="ignore"):
-            stats = (ess_of(np.log(weights)), *stats[1:])  # the pool's ESS
-        base = super()._summarise(trial, w_hat, logw, stats)
+            stats = (ess_of(np.log(weights)), *stats[1:])
+        base = super()._summarise(trial, w_hat, logw, stats, weights)
         theta = self._theta if theta is None else theta
         values = np.exp(theta)
         lo = [weighted_quantile(values[:, a], weights, 0.05) for a in range(N_THETA)]

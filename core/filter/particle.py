@@ -300,9 +300,11 @@ class ParticleFilter:
             self.trials_done = trial + 1
         return est
 
-    def _summarise(self, trial, w_hat, logw, stats) -> FilterEstimate:
+    def _summarise(self, trial, w_hat, logw, stats, weights=None) -> FilterEstimate:
+        """The estimate of a cloud; ``weights``: its normalised weights if the caller has them
+        (else :meth:`_weights` of ``logw``)."""
         ess, n_res, n_rec, n_miss, min_ess = stats
-        weights = self._weights(logw)
+        weights = self._weights(logw) if weights is None else weights
         mean = np.einsum("i,irc->rc", weights, w_hat)
         std = np.sqrt(np.einsum("i,irc->rc", weights, (w_hat - mean) ** 2))
         f = np.empty(len(logw))
