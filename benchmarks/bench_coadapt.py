@@ -12,7 +12,7 @@ of its trials takes against the trial's own duration, and the lag the estimate h
 session when the start ends. Run on a quiet machine; under load the figures drop.
 
     python benchmarks/bench_coadapt.py [--particles 2000] [--trials 10] [--repeats 3] [--start-trials 2]
-        [--island-size 1000]
+        [--island-size 500]
 """
 from __future__ import annotations
 

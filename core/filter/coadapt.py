@@ -167,7 +167,7 @@ class CoadaptSettings:
     start_trials: int = 0
     start_moves: int = 2
     trial_drift: float = 0.001
-    island_size: int = 1000
+    island_size: int = 500
 
     def __post_init__(self):
         unknown = [p for p in self.learn if p not in PARAM_NAMES]
