@@ -140,6 +140,8 @@ def add_coadapt_arguments(ap):
     ap.add_argument("--coadapt-drift", type=float, default=co.trial_drift, help="the same, the co-adapted filter's")
     ap.add_argument("--island-size", type=int, default=co.island_size,
                     help="particles per island of the co-adapted filter (0: one cloud of all)")
+    ap.add_argument("--no-kp-gauge", dest="kp_gauge", action="store_false",
+                    help="W_hat follows the move of eta alone, not k_P's along the k_P gauge")
     add_prior_arguments(ap)
 
 
@@ -150,7 +152,7 @@ def settings_from(args, **filter_settings):
     co = CoadaptSettings(learn=tuple(args.learn.split(",")), discount=args.discount, spread_floor=args.spread_floor,
                          gauge_floor=args.gauge_floor, outlier_prob=args.outlier_prob, outlier_rad=args.outlier_rad,
                          start_trials=args.start_trials, trial_drift=args.coadapt_drift,
-                         island_size=args.island_size)
+                         island_size=args.island_size, kp_gauge=args.kp_gauge)
     return settings, co
 
 

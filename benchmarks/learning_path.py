@@ -75,7 +75,7 @@ def main():
         ew = np.sqrt(p[1]) * w_true[k - 1]  # G of the truth at the trial's start (sqrt(eta) W_hat)
         g = np.sum(ew * ew, axis=0)
         coadapt_trial(p, W, D, sigma_rad, 0.0, 1.0, z_obs, x, steps, np.asarray(target, dtype=float), w_hat,
-                      theta, logw, np.uint64(k), 0.0, 0.0, 0.0, 0.0, 0.9, np.zeros(6), 0.0, 0.0,
+                      theta, logw, np.uint64(k), 0.0, 0.0, 0.0, 0.0, 0.9, np.zeros(6), 0.0, False, 0.0,
                       w_true[0].reshape(8), True, False, g, np.zeros(1))
         if k in SHOWN or k == len(trials) - 1:
             w = np.exp(logw - logw.max())

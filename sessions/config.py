@@ -110,7 +110,8 @@ COADAPT_FIELDS = {"coadapt_params": "learn", "coadapt_discount": "discount",
                   "coadapt_spread_floor": "spread_floor", "coadapt_gauge_floor": "gauge_floor",
                   "outlier_prob": "outlier_prob", "outlier_rad": "outlier_rad",
                   "coadapt_start_trials": "start_trials", "coadapt_start_moves": "start_moves",
-                  "coadapt_trial_drift": "trial_drift", "coadapt_island_size": "island_size"}
+                  "coadapt_trial_drift": "trial_drift", "coadapt_island_size": "island_size",
+                  "coadapt_kp_gauge": "kp_gauge"}
 
 
 def _estimator_schema() -> tuple[dict, dict]:
@@ -137,8 +138,11 @@ def _estimator_schema() -> tuple[dict, dict]:
     schema["coadapt_population"] = Setting("names", list(POPULATION), count=2)
     schema["coadapt_params"] = Setting("names", list(defaults.learn), count=1, rule=_learnable)
     for key, attr in COADAPT_FIELDS.items():
-        if key != "coadapt_params":
-            schema[key] = bounded(f"estimator.{key}", getattr(defaults, attr))
+        default = getattr(defaults, attr)
+        if isinstance(default, bool):
+            schema[key] = Setting("bool", default)
+        elif key != "coadapt_params":
+            schema[key] = bounded(f"estimator.{key}", default)
     return schema, names
 
 

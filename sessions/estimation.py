@@ -29,6 +29,7 @@ Keys of ``[estimator]`` (defaults in resources/default_config.toml; docs/estimat
 | coadapt_start_moves | Metropolis-Hastings steps per temperature of that start |
 | coadapt_trial_drift | the co-adapted filter's trial_drift (trial_drift stays the fixed filter's) |
 | coadapt_island_size | particles per island: the cloud is particles // this independent filters, pooled (0: one) |
+| coadapt_kp_gauge | W_hat follows each move of k_P along the gauge (k_P / c, c W_hat) while W_hat is small (true / false) |
 """
 from __future__ import annotations
 

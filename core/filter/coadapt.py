@@ -155,7 +155,12 @@ class CoadaptSettings:
     filters (at least one; 0: one of all N), pooled with equal mass (island particle model,
     docs/estimation.md "Islands"): one cloud settles its parameters by Monte Carlo accident in
     the first trials and its band then misses, while the pool's band holds that accident's
-    spread too."""
+    spread too; kp_gauge: W_hat follows each move of k_P along the approximate gauge
+    (k_P / c, c W_hat) while the command law's quadratic term is small against mu
+    (coadapt_kernels.kp_gauge_exponent; docs/estimation.md "The k_P gauge"): for a participant
+    who starts near zero the first trials fix only k_P W_hat, and without it the cloud's k_P
+    stays where the prior's volume put it (False: the move of eta alone, as before
+    2026-12-25)."""
 
     learn: tuple = LEARNED
     discount: float = 0.9
@@ -168,6 +173,7 @@ class CoadaptSettings:
     start_moves: int = 2
     trial_drift: float = 0.001
     island_size: int = 500
+    kp_gauge: bool = True
 
     def __post_init__(self):
         unknown = [p for p in self.learn if p not in PARAM_NAMES]
@@ -190,6 +196,8 @@ class CoadaptSettings:
             value = getattr(self, key)
             if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= least):
                 raise EstimatorError(f"{key} must be an integer >= {least}, got {value!r}")
+        if not isinstance(self.kp_gauge, (bool, np.bool_)):
+            raise EstimatorError(f"kp_gauge must be true or false, got {self.kp_gauge!r}")
         if self.start_trials and not self.expected_learning:
             raise EstimatorError("the tempered start (start_trials > 0) needs expected_learning: with a "
                                  "private noise draw per particle the likelihood of a trial is not a function "
@@ -203,6 +211,11 @@ class CoadaptSettings:
     def gauge_spread(self) -> float:
         """gauge_floor where eta, mu and k_P are all learned (the gauge moves all three), else 0."""
         return self.gauge_floor if {"eta", "mu", "k_P"} <= set(self.learn) else 0.0
+
+    @property
+    def follows_kp_gauge(self) -> bool:
+        """kp_gauge where k_P is learned (a move of k_P is what W_hat follows), else False."""
+        return bool(self.kp_gauge) and "k_P" in self.learn
 
     @property
     def shrink(self) -> float:
@@ -306,7 +319,7 @@ class CoadaptiveFilter(ParticleFilter):
                 self._p, self.W, self.D, st.sigma_rad, float(co.outlier_prob), float(co.outlier_rad), z_obs, x,
                 steps, target, w_hat[isl], theta[isl], logw[isl], np.uint64(trial_seed(self.seed, trial, i)),
                 co.trial_drift, st.resample_below * (isl.stop - isl.start), st.roughening, st.roughening_floor,
-                co.shrink, co.floors(), co.gauge_spread, st.reseed_std, self.w_hat0.reshape(8),
+                co.shrink, co.floors(), co.gauge_spread, co.follows_kp_gauge, st.reseed_std, self.w_hat0.reshape(8),
                 co.expected_learning, True, np.full(4, np.nan), np.zeros(1))
 
         threads = self._threads

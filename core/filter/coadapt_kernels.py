@@ -36,6 +36,12 @@ participant's:
   (``W_hat <- W_hat sqrt(eta_old / eta_new)``), the trial drift is a step of the same size in
   ``sqrt(eta) W_hat`` for every particle, and ``G`` is taken from the cloud's mean of
   ``sqrt(eta_i) W_hat_i`` with the decay ``1 - dt (eta_i mu_i + D_j G_jj)``;
+- the k_P gauge (``kp_gauge``): ``(k_P, W_hat) -> (k_P / c, c W_hat)`` keeps the command law's
+  feedback term ``k_P D W_hat^T e`` and changes only ``D W_hat^T W_hat``, which is small against
+  ``mu`` while W_hat is small (a participant who starts near zero). So W_hat also follows the
+  part of each Liu-West move of k_P that the eta gauge does not explain, by the fraction
+  ``mu / (mu + q)`` of it, ``q = max_j D_j (W_hat^T W_hat)_jj`` (:func:`kp_gauge_exponent`):
+  all of it while W_hat is small, none once the quadratic term tells the two apart;
 - expected learning (``expected``): each particle's d has no noise draws; its perceptual noise
   is part of its Kalman covariance, and W_hat learns from ``E[d d^T] = d d^T + diag(P_dd)``
   (P_dd also holds what the samples leave open of the s that d filters; without expected
@@ -246,11 +252,27 @@ def floor_along_gauge(cov, floor):
 
 
 @njit(cache=True, nogil=True)
+def kp_gauge_exponent(w_hat, scale, mu, D):
+    """How much of a move of k_P the W_hat of a particle with decay rate ``mu`` follows along
+    the k_P gauge, for W_hat = ``scale`` times ``w_hat`` (2 x 4): ``mu / (mu + q)`` with
+    ``q = max_j D_j (W_hat^T W_hat)_jj``, the largest diagonal entry of the command law's
+    quadratic term. 1 for W_hat = 0, where ``(k_P / c, c W_hat)`` moves nothing the command law
+    sees; towards 0 as the quadratic term, which the gauge changes by c^2, outgrows mu.
+    Invariant under the eta gauge (``W_hat / sqrt c``, ``mu / c``)."""
+    q = 0.0
+    for j in range(4):
+        q = max(q, D[j] * scale * scale * (w_hat[0, j] ** 2 + w_hat[1, j] ** 2))
+    return mu / (mu + q)
+
+
+@njit(cache=True, nogil=True)
 def _resample(st, logw, weights, idx, work, state, rough_h, rough_floor, shrink, theta_floor, gauge_floor,
-              fixed):
+              kp_gauge, fixed, D):
     """Systematic resampling of every per-particle array in ``st``; roughening of W_hat and
     the Liu-West move of theta (in place), its covariance at least ``theta_floor^2`` (6) on the
-    diagonal and at least ``gauge_floor^2`` along the gauge (:func:`floor_along_gauge`)."""
+    diagonal and at least ``gauge_floor^2`` along the gauge (:func:`floor_along_gauge`). W_hat
+    follows the move of eta along the gauge and, with ``kp_gauge``, the rest of the move of k_P
+    along the k_P gauge (module docstring)."""
     w_hat, s, d, z, pc, theta, pe = st
     w_new, s_new, d_new, z_new, pc_new, theta_new, mean8, std8, mean6, cov6, chol6 = work
     n = w_hat.shape[0]
@@ -270,7 +292,13 @@ def _resample(st, logw, weights, idx, work, state, rough_h, rough_floor, shrink,
     for jn in range(n):
         # along the gauge the command law cannot see (eta -> c eta with W_hat -> W_hat / sqrt c,
         # k_P -> k_P / sqrt c, mu -> mu / c), W_hat follows the move of eta
-        gauge = math.exp(0.5 * (theta[idx[jn], ETA] - theta_new[jn, ETA]))
+        i = idx[jn]
+        gauge = math.exp(0.5 * (theta[i, ETA] - theta_new[jn, ETA]))
+        if kp_gauge:
+            # the eta gauge takes k_P to k_P,ancestor / sqrt c; the rest of k_P's move, log b,
+            # W_hat follows by (k_P / b, b W_hat), to the extent the quadratic term allows
+            log_b = theta[i, K_P] - 0.5 * (theta_new[jn, ETA] - theta[i, ETA]) - theta_new[jn, K_P]
+            gauge *= math.exp(kp_gauge_exponent(w_hat[jn], gauge, math.exp(theta_new[jn, MU]), D) * log_b)
         for a in range(8):
             w_hat[jn, a // 4, a % 4] *= gauge
     for jn in range(n):
@@ -283,7 +311,7 @@ def _resample(st, logw, weights, idx, work, state, rough_h, rough_floor, shrink,
 def coadapt_trial(fixed, W, D, sigma_rad, outlier_prob, outlier_rad, z_obs, x_obs, steps, target, w_hat,
                   theta, logw,
                   seed, trial_drift, resample_below, rough_h, rough_floor, shrink, theta_floor,
-                  gauge_floor, reseed_std, fallback_mean, expected, drop_overflowed, g_given, log_norm):
+                  gauge_floor, kp_gauge, reseed_std, fallback_mean, expected, drop_overflowed, g_given, log_norm):
     """Run the co-adapted filter over one trial's samples, in place on ``w_hat`` (N x 2 x 4),
     ``theta`` (N x 6, log parameters) and ``logw`` (N). ``fixed`` (8) supplies a and dt.
 
@@ -473,7 +501,7 @@ def coadapt_trial(fixed, W, D, sigma_rad, outlier_prob, outlier_rad, z_obs, x_ob
         if e < resample_below:
             n_res += 1
             _resample(st, logw, weights, idx, work, state, rough_h, rough_floor, shrink, theta_floor,
-                      gauge_floor, fixed)
+                      gauge_floor, kp_gauge, fixed, D)
     # a particle whose parameters the Euler step cannot integrate (W_hat overflowed to NaN) has
     # weight 0; it must not reach the next trial or the summaries: resample it away
     n_bad = 0
@@ -487,5 +515,5 @@ def coadapt_trial(fixed, W, D, sigma_rad, outlier_prob, outlier_rad, z_obs, x_ob
     if drop_overflowed and 0 < n_bad < n:
         n_res += 1
         _resample(st, logw, weights, idx, work, state, rough_h, rough_floor, shrink, theta_floor, gauge_floor,
-                  fixed)
+                  kp_gauge, fixed, D)
     return n_res, n_rec, n_miss, min_ess, n_out

@@ -175,12 +175,73 @@ def test_a_resampling_moves_w_hat_along_the_gauge_with_eta():
     idx = np.empty(n, dtype=np.int64)
     state = np.empty(4, dtype=np.uint64)
     seed_state(4, state)
-    coadapt_kernels._resample(st, logw, np.empty(n), idx, work, state, 0.0, 0.0, 0.9, np.zeros(6), 0.0, fixed)
+    coadapt_kernels._resample(st, logw, np.empty(n), idx, work, state, 0.0, 0.0, 0.9, np.zeros(6), 0.0, False, fixed, np.ones(4))
     eta = coadapt_kernels.ETA
     np.testing.assert_allclose(np.sqrt(pe[:, eta])[:, None, None] * w_hat,
                                np.sqrt(np.exp(old_theta[idx, eta]))[:, None, None] * old_w[idx], rtol=1e-12)
     assert np.all(theta[:, eta] != old_theta[idx, eta]), "eta took its move"
     np.testing.assert_allclose(pe[:, eta], np.exp(theta[:, eta]), rtol=1e-15)
+
+
+def _resampled_with_kp_gauge(w_hat, D, seed):
+    """A cloud (n x 2 x 4 W_hat, parameters spread around WRONG) after one resampling without
+    roughening with the k_P gauge on: (old W_hat, old theta, ancestors, new W_hat, new theta)."""
+    rng = np.random.default_rng(seed)
+    n = len(w_hat)
+    theta = np.log(WRONG.as_array()[:6]) + rng.standard_normal((n, 6)) * [1.0, 0.5, 0.3, 0.3, 0.2, 0.5]
+    logw = rng.standard_normal(n)
+    fixed = WRONG.as_array()
+    pe = np.empty((n, 8))
+    natural_params(theta, fixed, pe)
+    old_w, old_theta = w_hat.copy(), theta.copy()
+    cols = [np.zeros((n, 4)) for _ in range(3)] + [np.zeros((n, 4, 6))]
+    work = (*(np.empty_like(a) for a in (w_hat, *cols, theta)), np.empty(8), np.empty(8), np.empty(6),
+            np.empty((6, 6)), np.empty((6, 6)))
+    idx = np.empty(n, dtype=np.int64)
+    state = np.empty(4, dtype=np.uint64)
+    seed_state(4, state)
+    coadapt_kernels._resample((w_hat, *cols, theta, pe), logw, np.empty(n), idx, work, state, 0.0, 0.0, 0.9,
+                              np.zeros(6), 0.0, True, fixed, D)
+    return old_w, old_theta, idx, w_hat, theta
+
+
+def test_while_w_hat_is_small_a_resampling_keeps_the_feedback_term_along_the_kp_gauge():
+    """W_hat near zero (the quadratic term D W_hat^T W_hat nothing against mu): after a
+    resampling every particle's eta k_P W_hat, the command law's feedback term, is its
+    ancestor's, while eta and k_P took their moves; sqrt(eta) W_hat is not kept (that would be
+    the eta gauge alone)."""
+    n = 400
+    w_hat = 1e-5 * np.random.default_rng(3).standard_normal((n, 2, 4))
+    old_w, old_theta, idx, new_w, theta = _resampled_with_kp_gauge(w_hat, np.array([0.5, 1.0, 2.0, 4.0]), 3)
+    eta, k_p = coadapt_kernels.ETA, coadapt_kernels.K_P
+    feedback = np.exp(theta[:, eta] + theta[:, k_p])[:, None, None] * new_w
+    np.testing.assert_allclose(feedback, np.exp(old_theta[idx, eta] + old_theta[idx, k_p])[:, None, None]
+                               * old_w[idx], rtol=1e-6)
+    assert np.all(theta[:, k_p] != old_theta[idx, k_p]), "k_P took its move"
+    seen = np.sqrt(np.exp(theta[:, eta]))[:, None, None] * new_w
+    assert np.median(np.abs(seen / (np.sqrt(np.exp(old_theta[idx, eta]))[:, None, None] * old_w[idx]) - 1)) > 0.05
+
+
+def test_the_kp_gauge_fades_as_the_quadratic_term_outgrows_mu():
+    """For W_hat of every size, the kernel's move of W_hat against a NumPy computation of it:
+    log(W_hat / W_hat,ancestor) = -(eta's move) / 2 + f log b, log b the part of k_P's move the
+    eta gauge does not explain, f = mu / (mu + max_j D_j (W^T W)_jj) for W the W_hat after the
+    eta gauge; large W_hat follows nearly the eta gauge alone."""
+    n = 400
+    rng = np.random.default_rng(5)
+    D = np.array([0.5, 1.0, 2.0, 4.0])
+    w_hat = rng.standard_normal((n, 2, 4)) * np.exp(rng.uniform(-6, 3, n))[:, None, None]
+    old_w, old_theta, idx, new_w, theta = _resampled_with_kp_gauge(w_hat, D, 5)
+    eta, mu, k_p = coadapt_kernels.ETA, coadapt_kernels.MU, coadapt_kernels.K_P
+    d_eta = theta[:, eta] - old_theta[idx, eta]
+    after_eta = old_w[idx] * np.exp(-0.5 * d_eta)[:, None, None]
+    q = np.max(D * np.sum(after_eta ** 2, axis=1), axis=1)
+    follow = np.exp(theta[:, mu]) / (np.exp(theta[:, mu]) + q)
+    log_b = old_theta[idx, k_p] - 0.5 * d_eta - theta[:, k_p]
+    np.testing.assert_allclose(new_w, after_eta * np.exp(follow * log_b)[:, None, None], rtol=1e-12)
+    assert follow.min() < 0.01 and follow.max() > 0.99, "the cloud spans both ends of the fade"
+    big = follow < 0.01
+    np.testing.assert_allclose(new_w[big], after_eta[big], rtol=0.05)
 
 
 @pytest.mark.parametrize("fixed_drift, own_drift", [(0.0, 0.01), (0.05, 0.002), (0.05, 0.0)])
@@ -286,7 +347,7 @@ def test_the_learning_sees_d_as_the_kalman_filter_of_z_s_and_d_does(session):
     coadapt_kernels.coadapt_trial(
         p, W, D, sigma_rad, 0.0, 1.0, np.ascontiguousarray(z_obs), np.ascontiguousarray(x), np.ones(len(t), np.int64),
         np.asarray(target, float), w_hat, np.log(p[None, :6]).copy(), np.zeros(1), np.uint64(1), 0.0, 0.0, 0.0, 0.0,
-        0.9, np.zeros(6), 0.0, 0.0, w0.reshape(8), True, False, np.full(4, np.nan), np.zeros(1))
+        0.9, np.zeros(6), 0.0, False, 0.0, w0.reshape(8), True, False, np.full(4, np.nan), np.zeros(1))
     got = w_hat[0] - w0
     np.testing.assert_allclose(got, want, rtol=1e-3, atol=1e-6 * np.abs(want).max())
     lagged = second_moment(False)

@@ -47,7 +47,7 @@ def grid_posterior(f, trial, size=41, centre=None, half=None):
     st, co = f.settings, f.coadapt
     coadapt_trial(f._p, f.W, f.D, st.sigma_rad, co.outlier_prob, co.outlier_rad, z, x, steps,
                   np.asarray(trial[3], dtype=float), w_hat, np.ascontiguousarray(theta), logw,
-                  np.uint64(trial_seed(f.seed, 0)), 0.0, 0.0, 0.0, 0.0, 1.0, np.zeros(6), 0.0, 0.0, np.zeros(8),
+                  np.uint64(trial_seed(f.seed, 0)), 0.0, 0.0, 0.0, 0.0, 1.0, np.zeros(6), 0.0, False, 0.0, np.zeros(8),
                   True, False, np.full(4, np.nan), np.zeros(1))
     logp = logw - 0.5 * (((theta[:, a] - own[a]) / SD) ** 2 + ((theta[:, b] - own[b]) / SD) ** 2)
     p = np.exp(logp - logp.max()).reshape(ka.shape)
