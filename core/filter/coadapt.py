@@ -156,8 +156,8 @@ class CoadaptSettings:
     docs/estimation.md "Islands"): one cloud settles its parameters by Monte Carlo accident in
     the first trials and its band then misses, while the pool's band holds that accident's
     spread too; kp_gauge: W_hat follows each move of k_P along the approximate gauge
-    (k_P / c, c W_hat) while the command law's quadratic term is small against mu
-    (coadapt_kernels.kp_gauge_exponent; docs/estimation.md "The k_P gauge"): for a participant
+    (k_P / c, c W_hat) while the cloud's quadratic term is small against mu
+    (coadapt_kernels.kp_gauge_share; docs/estimation.md "The k_P gauge"): for a participant
     who starts near zero the first trials fix only k_P W_hat, and without it the cloud's k_P
     stays where the prior's volume put it (False: the move of eta alone, as before
     2026-12-25)."""

@@ -39,8 +39,8 @@ participant's:
 - the k_P gauge (``kp_gauge``): ``(k_P, W_hat) -> (k_P / c, c W_hat)`` keeps the command law's
   feedback term ``k_P D W_hat^T e`` and changes only ``D W_hat^T W_hat``, which is small against
   ``mu`` while W_hat is small (a participant who starts near zero). So W_hat also follows the
-  part of each Liu-West move of k_P that the eta gauge does not explain, by the fraction
-  ``mu / (mu + q)`` of it, ``q = max_j D_j (W_hat^T W_hat)_jj`` (:func:`kp_gauge_exponent`):
+  part of each Liu-West move of k_P that the eta gauge does not explain, by a share the
+  cloud's ``q / (mu + q)`` sets, ``q = max_j D_j (W_hat^T W_hat)_jj`` (:func:`kp_gauge_share`):
   all of it while W_hat is small, none once the quadratic term tells the two apart;
 - expected learning (``expected``): each particle's d has no noise draws; its perceptual noise
   is part of its Kalman covariance, and W_hat learns from ``E[d d^T] = d d^T + diag(P_dd)``
@@ -252,17 +252,35 @@ def floor_along_gauge(cov, floor):
 
 
 @njit(cache=True, nogil=True)
-def kp_gauge_exponent(w_hat, scale, mu, D):
-    """How much of a move of k_P the W_hat of a particle with decay rate ``mu`` follows along
-    the k_P gauge, for W_hat = ``scale`` times ``w_hat`` (2 x 4): ``mu / (mu + q)`` with
-    ``q = max_j D_j (W_hat^T W_hat)_jj``, the largest diagonal entry of the command law's
-    quadratic term. 1 for W_hat = 0, where ``(k_P / c, c W_hat)`` moves nothing the command law
-    sees; towards 0 as the quadratic term, which the gauge changes by c^2, outgrows mu.
-    Invariant under the eta gauge (``W_hat / sqrt c``, ``mu / c``)."""
-    q = 0.0
-    for j in range(4):
-        q = max(q, D[j] * scale * scale * (w_hat[0, j] ** 2 + w_hat[1, j] ** 2))
-    return mu / (mu + q)
+def kp_gauge_share(w_hat, pe, weights, D):
+    """How much of each particle's move of k_P its W_hat follows along the k_P gauge at a
+    resampling, from the cloud before it (``w_hat`` N x 2 x 4, ``pe`` N x 8, normalised
+    ``weights``): ``r`` is the weighted mean over the finite particles of ``q / (mu + q)``,
+    ``q = max_j D_j (W_hat^T W_hat)_jj`` the largest diagonal entry of the command law's
+    quadratic term (both invariant under the eta gauge), and the share is the ``f`` in [0, 1]
+    that least changes what the samples see of one synergy when ``k_P -> k_P / b`` and
+    ``W_hat -> b^f W_hat``: the gain ``k_P w / (q + mu)`` from error to command and the rate
+    ``eta (q + mu)`` at which the command relaxes. To first order in ``log b`` their logs
+    change by ``f (1 - 2 r) - 1`` and ``2 f r`` times ``log b``; least squares gives
+    ``f = (1 - 2 r) / ((1 - 2 r)^2 + 4 r^2)``, clipped to [0, 1]: 1 at ``r = 0`` (W_hat = 0,
+    where the gauge is exact), 0 from ``r = 1/2`` on (q = mu). One share for the cloud, not
+    one per particle: in a cloud that holds W_hat large, a particle with a small W_hat
+    would otherwise slide along the gauge to a rival explanation of the samples (the
+    `default` participant, docs/estimation.md). 0 if no particle is finite."""
+    acc = 0.0
+    total = 0.0
+    for i in range(w_hat.shape[0]):
+        if not counted(w_hat, weights[i], i):
+            continue
+        q = 0.0
+        for j in range(4):
+            q = max(q, D[j] * (w_hat[i, 0, j] ** 2 + w_hat[i, 1, j] ** 2))
+        acc += weights[i] * q / (pe[i, MU] + q)
+        total += weights[i]
+    if not (total > 0.0):
+        return 0.0
+    r = acc / total
+    return max(0.0, min(1.0, (1.0 - 2.0 * r) / ((1.0 - 2.0 * r) ** 2 + 4.0 * r * r)))
 
 
 @njit(cache=True, nogil=True)
@@ -282,6 +300,7 @@ def _resample(st, logw, weights, idx, work, state, rough_h, rough_floor, shrink,
         cov6[a, a] = max(cov6[a, a], theta_floor[a] * theta_floor[a])
     floor_along_gauge(cov6, gauge_floor)
     cholesky_psd(cov6, chol6)
+    follow = kp_gauge_share(w_hat, pe, weights, D) if kp_gauge else 0.0
     # W_hat, s, d, z and logw exactly as the fixed filter resamples them (the same draws)
     resample_cloud(w_hat, s, d, z, logw, weights, idx, w_new, s_new, d_new, z_new, mean8, std8,
                    state, rough_h, rough_floor)
@@ -294,11 +313,11 @@ def _resample(st, logw, weights, idx, work, state, rough_h, rough_floor, shrink,
         # k_P -> k_P / sqrt c, mu -> mu / c), W_hat follows the move of eta
         i = idx[jn]
         gauge = math.exp(0.5 * (theta[i, ETA] - theta_new[jn, ETA]))
-        if kp_gauge:
-            # the eta gauge takes k_P to k_P,ancestor / sqrt c; the rest of k_P's move, log b,
-            # W_hat follows by (k_P / b, b W_hat), to the extent the quadratic term allows
+        if follow > 0.0:
+            # the eta gauge takes k_P to k_P,ancestor / sqrt c; of the rest of k_P's move, log b,
+            # W_hat follows the share the quadratic term allows: (k_P / b, b^follow W_hat)
             log_b = theta[i, K_P] - 0.5 * (theta_new[jn, ETA] - theta[i, ETA]) - theta_new[jn, K_P]
-            gauge *= math.exp(kp_gauge_exponent(w_hat[jn], gauge, math.exp(theta_new[jn, MU]), D) * log_b)
+            gauge *= math.exp(follow * log_b)
         for a in range(8):
             w_hat[jn, a // 4, a % 4] *= gauge
     for jn in range(n):

@@ -184,12 +184,14 @@ def test_a_resampling_moves_w_hat_along_the_gauge_with_eta():
 
 
 def _resampled_with_kp_gauge(w_hat, D, seed):
-    """A cloud (n x 2 x 4 W_hat, parameters spread around WRONG) after one resampling without
-    roughening with the k_P gauge on: (old W_hat, old theta, ancestors, new W_hat, new theta)."""
+    """A cloud (n x 2 x 4 W_hat, parameters spread around WRONG, random weights) after one
+    resampling without roughening with the k_P gauge on: (old W_hat, old theta, normalised old
+    weights, ancestors, new W_hat, new theta)."""
     rng = np.random.default_rng(seed)
     n = len(w_hat)
     theta = np.log(WRONG.as_array()[:6]) + rng.standard_normal((n, 6)) * [1.0, 0.5, 0.3, 0.3, 0.2, 0.5]
     logw = rng.standard_normal(n)
+    weights = np.exp(logw - logw.max()) / np.exp(logw - logw.max()).sum()
     fixed = WRONG.as_array()
     pe = np.empty((n, 8))
     natural_params(theta, fixed, pe)
@@ -202,46 +204,75 @@ def _resampled_with_kp_gauge(w_hat, D, seed):
     seed_state(4, state)
     coadapt_kernels._resample((w_hat, *cols, theta, pe), logw, np.empty(n), idx, work, state, 0.0, 0.0, 0.9,
                               np.zeros(6), 0.0, True, fixed, D)
-    return old_w, old_theta, idx, w_hat, theta
+    return old_w, old_theta, weights, idx, w_hat, theta
+
+
+D_TEST = np.array([0.5, 1.0, 2.0, 4.0])
 
 
 def test_while_w_hat_is_small_a_resampling_keeps_the_feedback_term_along_the_kp_gauge():
-    """W_hat near zero (the quadratic term D W_hat^T W_hat nothing against mu): after a
-    resampling every particle's eta k_P W_hat, the command law's feedback term, is its
-    ancestor's, while eta and k_P took their moves; sqrt(eta) W_hat is not kept (that would be
-    the eta gauge alone)."""
-    n = 400
-    w_hat = 1e-5 * np.random.default_rng(3).standard_normal((n, 2, 4))
-    old_w, old_theta, idx, new_w, theta = _resampled_with_kp_gauge(w_hat, np.array([0.5, 1.0, 2.0, 4.0]), 3)
+    """A cloud whose W_hat is near zero (the quadratic term D W_hat^T W_hat nothing against
+    mu): after a resampling every particle's eta k_P W_hat, the command law's feedback term, is
+    its ancestor's, while eta and k_P took their moves; sqrt(eta) W_hat is not kept (that would
+    be the eta gauge alone)."""
+    w_hat = 1e-5 * np.random.default_rng(3).standard_normal((400, 2, 4))
+    old_w, old_theta, _, idx, new_w, theta = _resampled_with_kp_gauge(w_hat, D_TEST, 3)
     eta, k_p = coadapt_kernels.ETA, coadapt_kernels.K_P
     feedback = np.exp(theta[:, eta] + theta[:, k_p])[:, None, None] * new_w
     np.testing.assert_allclose(feedback, np.exp(old_theta[idx, eta] + old_theta[idx, k_p])[:, None, None]
-                               * old_w[idx], rtol=1e-6)
+                               * old_w[idx], rtol=1e-9)
     assert np.all(theta[:, k_p] != old_theta[idx, k_p]), "k_P took its move"
     seen = np.sqrt(np.exp(theta[:, eta]))[:, None, None] * new_w
     assert np.median(np.abs(seen / (np.sqrt(np.exp(old_theta[idx, eta]))[:, None, None] * old_w[idx]) - 1)) > 0.05
 
 
-def test_the_kp_gauge_fades_as_the_quadratic_term_outgrows_mu():
-    """For W_hat of every size, the kernel's move of W_hat against a NumPy computation of it:
+def _share(r):
+    """The k_P gauge's share for the cloud's mean r = q / (mu + q), by its formula."""
+    return np.clip((1 - 2 * r) / ((1 - 2 * r) ** 2 + 4 * r ** 2), 0.0, 1.0)
+
+
+@pytest.mark.parametrize("log_size, share", [((-6.0, -2.0), "all"), ((-1.5, 0.0), "part"), ((0.5, 2.0), "none")])
+def test_the_kp_gauge_share_comes_from_the_cloud_and_fades_as_the_quadratic_term_outgrows_mu(log_size, share):
+    """Clouds of small, middling and large W_hat: the kernel's move of W_hat against NumPy,
     log(W_hat / W_hat,ancestor) = -(eta's move) / 2 + f log b, log b the part of k_P's move the
-    eta gauge does not explain, f = mu / (mu + max_j D_j (W^T W)_jj) for W the W_hat after the
-    eta gauge; large W_hat follows nearly the eta gauge alone."""
-    n = 400
+    eta gauge does not explain and f = _share(r) for the cloud's weighted mean r of
+    q / (mu + q), q = max_j D_j (W^T W)_jj; a cloud of large W_hat (r > 1/2) follows the eta
+    gauge alone, sqrt(eta) W_hat kept exactly."""
     rng = np.random.default_rng(5)
-    D = np.array([0.5, 1.0, 2.0, 4.0])
-    w_hat = rng.standard_normal((n, 2, 4)) * np.exp(rng.uniform(-6, 3, n))[:, None, None]
-    old_w, old_theta, idx, new_w, theta = _resampled_with_kp_gauge(w_hat, D, 5)
+    n = 400
+    w_hat = rng.standard_normal((n, 2, 4)) * np.exp(rng.uniform(*log_size, n))[:, None, None]
+    old_w, old_theta, weights, idx, new_w, theta = _resampled_with_kp_gauge(w_hat, D_TEST, 5)
     eta, mu, k_p = coadapt_kernels.ETA, coadapt_kernels.MU, coadapt_kernels.K_P
+    q = np.max(D_TEST * np.sum(old_w ** 2, axis=1), axis=1)
+    r = np.sum(weights * q / (np.exp(old_theta[:, mu]) + q))
+    f = _share(r)
     d_eta = theta[:, eta] - old_theta[idx, eta]
-    after_eta = old_w[idx] * np.exp(-0.5 * d_eta)[:, None, None]
-    q = np.max(D * np.sum(after_eta ** 2, axis=1), axis=1)
-    follow = np.exp(theta[:, mu]) / (np.exp(theta[:, mu]) + q)
     log_b = old_theta[idx, k_p] - 0.5 * d_eta - theta[:, k_p]
-    np.testing.assert_allclose(new_w, after_eta * np.exp(follow * log_b)[:, None, None], rtol=1e-12)
-    assert follow.min() < 0.01 and follow.max() > 0.99, "the cloud spans both ends of the fade"
-    big = follow < 0.01
-    np.testing.assert_allclose(new_w[big], after_eta[big], rtol=0.05)
+    after_eta = old_w[idx] * np.exp(-0.5 * d_eta)[:, None, None]
+    np.testing.assert_allclose(new_w, after_eta * np.exp(f * log_b)[:, None, None], rtol=1e-12)
+    assert {"all": f == 1.0, "part": 0.0 < f < 1.0, "none": f == 0.0 and r > 0.5}[share], (r, f)
+    if share == "none":
+        np.testing.assert_allclose(np.sqrt(np.exp(theta[:, eta]))[:, None, None] * new_w,
+                                   np.sqrt(np.exp(old_theta[idx, eta]))[:, None, None] * old_w[idx], rtol=1e-12)
+
+
+def test_the_kp_gauge_share_least_changes_the_gain_and_the_rate():
+    """The share's formula against a numerical minimisation: for k_P -> k_P / b and
+    W_hat -> b^f W_hat the first-order changes of log gain and log rate per log b are
+    f (1 - 2 r) - 1 and 2 f r; f in [0, 1] minimising the sum of their squares is _share(r),
+    which the kernel's kp_gauge_share computes from a cloud of one W_hat."""
+    from scipy.optimize import minimize_scalar
+    for r in (0.0, 0.1, 0.3, 0.45, 0.6, 0.9):
+        best = minimize_scalar(lambda f: (f * (1 - 2 * r) - 1) ** 2 + (2 * f * r) ** 2, bounds=(0, 1),
+                               method="bounded", options={"xatol": 1e-10}).x
+        assert abs(best - _share(r)) < 1e-6, r
+    mu = WRONG.mu
+    for scale in (0.01, 0.3, 1.0, 3.0):
+        w = scale * np.ones((1, 2, 4))
+        pe = np.tile(WRONG.as_array(), (1, 1))
+        q = np.max(D_TEST * 2 * scale ** 2)
+        got = coadapt_kernels.kp_gauge_share(w, pe, np.ones(1), D_TEST)
+        assert got == pytest.approx(_share(q / (mu + q)), rel=1e-12, abs=1e-15)
 
 
 @pytest.mark.parametrize("fixed_drift, own_drift", [(0.0, 0.01), (0.05, 0.002), (0.05, 0.0)])
