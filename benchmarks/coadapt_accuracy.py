@@ -140,8 +140,8 @@ def add_coadapt_arguments(ap):
     ap.add_argument("--coadapt-drift", type=float, default=co.trial_drift, help="the same, the co-adapted filter's")
     ap.add_argument("--island-size", type=int, default=co.island_size,
                     help="particles per island of the co-adapted filter (0: one cloud of all)")
-    ap.add_argument("--no-kp-gauge", dest="kp_gauge", action="store_false",
-                    help="W_hat follows the move of eta alone, not k_P's along the k_P gauge")
+    ap.add_argument("--kp-gauge", action=argparse.BooleanOptionalAction, default=co.kp_gauge,
+                    help="W_hat follows each move of k_P along the k_P gauge (coadapt_kp_gauge)")
     add_prior_arguments(ap)
 
 
