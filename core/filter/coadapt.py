@@ -159,9 +159,8 @@ class CoadaptSettings:
     (k_P / c, c W_hat) while the cloud's quadratic term is small against mu
     (coadapt_kernels.kp_gauge_share; docs/estimation.md "The k_P gauge"): for a participant
     who starts near zero the first trials fix little more than k_P W_hat, and without it the
-    cloud's k_P stays where the first resamplings put it. False by default (the move of eta
-    alone): it costs the `default` participant, who starts at full size, far more than it
-    gives the others."""
+    cloud's k_P stays where the first resamplings put it (False: the move of eta alone, as
+    before 2026-12-25)."""
 
     learn: tuple = LEARNED
     discount: float = 0.9
@@ -174,7 +173,7 @@ class CoadaptSettings:
     start_moves: int = 2
     trial_drift: float = 0.001
     island_size: int = 500
-    kp_gauge: bool = False
+    kp_gauge: bool = True
 
     def __post_init__(self):
         unknown = [p for p in self.learn if p not in PARAM_NAMES]

@@ -34,9 +34,9 @@ def test_coadapt_is_off_by_default_and_reads_its_keys():
                                    "estimator.outlier_rad": 0.7,
                                    "estimator.coadapt_gauge_floor": 0.3, "estimator.coadapt_start_trials": 3,
                                    "estimator.coadapt_start_moves": 4, "estimator.coadapt_trial_drift": 0.002,
-                                   "estimator.coadapt_island_size": 250, "estimator.coadapt_kp_gauge": True}))
+                                   "estimator.coadapt_island_size": 250, "estimator.coadapt_kp_gauge": False}))
     assert est.coadapt.learn == ("gamma", "k_P") and est.coadapt.discount == 0.9
-    assert est.coadapt.kp_gauge is True and make_estimator(config()).coadapt.kp_gauge is False
+    assert est.coadapt.kp_gauge is False and make_estimator(config()).coadapt.kp_gauge is True
     assert est.coadapt.start_trials == 3 and est.coadapt.start_moves == 4 and est.coadapt.trial_drift == 0.002
     assert est.coadapt.island_size == 250
     assert est.settings.trial_drift == FilterSettings().trial_drift  # the fixed filter's, unchanged
