@@ -156,8 +156,8 @@ class TemperedStart:
             f._p, f.W, f.D, st.sigma_rad, float(co.outlier_prob), float(co.outlier_rad), np.ascontiguousarray(z),
             np.ascontiguousarray(x), np.ascontiguousarray(steps), target, w_hat, theta, logw,
             np.uint64(trial_seed(f.seed, trial)), 0.0, 0.0, st.roughening, st.roughening_floor, co.shrink,
-            co.floors(), co.gauge_spread, co.follows_kp_gauge, st.reseed_std, np.ascontiguousarray(f.w_hat0.reshape(8)), True, False,
-            g, norm)
+            co.floors(), co.gauge_spread, co.follows_kp_gauge, st.reseed_std,
+            np.ascontiguousarray(f.w_hat0.reshape(8)), True, False, g, norm)
         ll = logw + norm[0]
         ll[~np.isfinite(ll)] = -np.inf  # NaN: a W_hat that overflowed in an earlier trial
         return ll, (n_miss, n_out)
