@@ -142,6 +142,10 @@ def add_coadapt_arguments(ap):
                     help="particles per island of the co-adapted filter (0: one cloud of all)")
     ap.add_argument("--kp-gauge", action=argparse.BooleanOptionalAction, default=co.kp_gauge,
                     help="W_hat follows each move of k_P along the k_P gauge (coadapt_kp_gauge)")
+    ap.add_argument("--lost-island-nats", type=float, default=co.lost_island_nats,
+                    help="the lost-island test's threshold, nats (coadapt_lost_island_nats; 0: off)")
+    ap.add_argument("--lost-island-trials", type=int, default=co.lost_island_trials,
+                    help="its window, trials (coadapt_lost_island_trials)")
     add_prior_arguments(ap)
 
 
@@ -152,7 +156,8 @@ def settings_from(args, **filter_settings):
     co = CoadaptSettings(learn=tuple(args.learn.split(",")), discount=args.discount, spread_floor=args.spread_floor,
                          gauge_floor=args.gauge_floor, outlier_prob=args.outlier_prob, outlier_rad=args.outlier_rad,
                          start_trials=args.start_trials, trial_drift=args.coadapt_drift,
-                         island_size=args.island_size, kp_gauge=args.kp_gauge)
+                         island_size=args.island_size, kp_gauge=args.kp_gauge,
+                         lost_island_nats=args.lost_island_nats, lost_island_trials=args.lost_island_trials)
     return settings, co
 
 
@@ -182,7 +187,8 @@ def session_row(name, seed, n_trials, pooled, prior, settings, co_settings) -> d
     mapping, trials, truth = record(name, seed, n_trials)
     common = (pooled.w_hat0(mapping.W), mapping.phi, mapping.W, mapping.C)
     fixed, v_fixed = run_filter(ParticleFilter(pooled.params, *common, settings, seed), trials)
-    co, v_co = run_filter(CoadaptiveFilter(pooled.params, *common, prior, settings, co_settings, seed), trials)
+    co_filter = CoadaptiveFilter(pooled.params, *common, prior, settings, co_settings, seed)
+    co, v_co = run_filter(co_filter, trials)
     row = {"preset": name, "seed": seed, "trials": len(truth)}
     for tag, ests in (("fixed", fixed), ("coadapt", co)):
         cols = [np.array([getattr(e, c) for e in ests]) for c in ("fme_mean", "fme_lo", "fme_hi")]
@@ -194,11 +200,12 @@ def session_row(name, seed, n_trials, pooled, prior, settings, co_settings) -> d
     row["gamma_240_hi"] = float(co[k240].params_hi[g])
     row["gamma_last"] = float(co[-1].params_mean[g])
     row["samples_per_s_fixed"], row["samples_per_s_coadapt"] = v_fixed, v_co
+    row["islands_replaced"] = len(co_filter.replaced)
     print(f"{name} seed {seed}: fixed RMSE {row['rmse_fixed']:.4f} coverage {row['coverage_fixed']:.3f} | "
           f"co-adapted RMSE {row['rmse_coadapt']:.4f} coverage {row['coverage_coadapt']:.3f} | gamma "
           f"true {true_gamma:.4f}, at trial {k240 + 1} {row['gamma_240']:.4f} "
           f"[{row['gamma_240_lo']:.4f}, {row['gamma_240_hi']:.4f}], last {row['gamma_last']:.4f} | "
-          f"speed {v_fixed:.0f} / {v_co:.0f} samples/s", flush=True)
+          f"speed {v_fixed:.0f} / {v_co:.0f} samples/s | islands replaced {row['islands_replaced']}", flush=True)
     return row
 
 

@@ -17,7 +17,7 @@ at the end the run's RMSE and band coverage.
         [--particles 1000] [--learn gamma,sigma_q] [--others truth|mean] [--centre population|truth]
         [--discount 0.9] [--spread-floor 0.02] [--outlier-prob 0.01] [--outlier-rad 1] [--noisy-learning]
         [--trial-drift 0.003] [--resample-below 0.5] [--prior-shrink 0.2] [--prior-widen 1]
-        [--prior-gauge-sd 0] [--island-size 500] [--kp-gauge] [--quiet]
+        [--prior-gauge-sd 0] [--island-size 500] [--kp-gauge] [--lost-island-nats 250] [--quiet]
 """
 from __future__ import annotations
 

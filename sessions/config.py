@@ -60,6 +60,8 @@ BOUNDS = {
     "estimator.coadapt_start_moves": (int, 1, 100, False),
     "estimator.coadapt_trial_drift": (float, 0.0, 1.0, False),
     "estimator.coadapt_island_size": (int, 0, 100000, False),
+    "estimator.coadapt_lost_island_nats": (float, 0.0, 1e6, False),
+    "estimator.coadapt_lost_island_trials": (int, 1, 1000, False),
 }
 
 
@@ -111,7 +113,8 @@ COADAPT_FIELDS = {"coadapt_params": "learn", "coadapt_discount": "discount",
                   "outlier_prob": "outlier_prob", "outlier_rad": "outlier_rad",
                   "coadapt_start_trials": "start_trials", "coadapt_start_moves": "start_moves",
                   "coadapt_trial_drift": "trial_drift", "coadapt_island_size": "island_size",
-                  "coadapt_kp_gauge": "kp_gauge"}
+                  "coadapt_kp_gauge": "kp_gauge", "coadapt_lost_island_nats": "lost_island_nats",
+                  "coadapt_lost_island_trials": "lost_island_trials"}
 
 
 def _estimator_schema() -> tuple[dict, dict]:

@@ -30,6 +30,8 @@ Keys of ``[estimator]`` (defaults in resources/default_config.toml; docs/estimat
 | coadapt_trial_drift | the co-adapted filter's trial_drift (trial_drift stays the fixed filter's) |
 | coadapt_island_size | particles per island: the cloud is particles // this independent filters, pooled (0: one) |
 | coadapt_kp_gauge | W_hat follows each move of k_P along the gauge (k_P / c, c W_hat) while W_hat is small (true / false) |
+| coadapt_lost_island_nats | an island whose log evidence falls this far behind the islands' median over the window is replaced by a copy of another (0: never) |
+| coadapt_lost_island_trials | that window, in trials |
 """
 from __future__ import annotations
 
@@ -124,6 +126,15 @@ class ParticleFilterEstimator(Estimator):
                             f"{self.coadapt.start_trials}: {est.resampled} temperatures in "
                             f"{time.perf_counter() - began:.1f} s (its estimates come late; "
                             "estimator.coadapt_start_trials = 0 turns it off, docs/estimation.md)")
+        if isinstance(f, CoadaptiveFilter):
+            for k, island, source, behind in f.replaced:
+                if k == trial.index:
+                    messages.append(
+                        f"particle filter: in trial {k + 1} island {island + 1} of {len(f.islands)} was "
+                        f"{-behind:.0f} nats of log evidence behind the islands' median over the last "
+                        f"{self.coadapt.lost_island_trials} trials (lost on a wrong explanation) and was "
+                        f"replaced by a copy of island {source + 1} (estimator.coadapt_lost_island_nats, "
+                        "docs/estimation.md)")
         if est.recovered:
             messages.append(f"particle filter: the cloud degenerated {est.recovered} time(s) in trial "
                             f"{trial.index + 1} (all weights zero or NaN) and was re-seeded around the "

@@ -43,6 +43,7 @@ LEARNED = PARAM_NAMES
 #: fits of six parameters give a singular R. Measured against other values in docs/estimation.md.
 PRIOR_SHRINK = 0.2
 _TINY = 1e-300  #: a parameter of value 0 is held as log(1e-300)
+LOST_ISLAND_STREAM = 10 ** 6  #: the lost-island test's random stream, past every island's own
 
 
 @dataclass(frozen=True)
@@ -160,7 +161,12 @@ class CoadaptSettings:
     (coadapt_kernels.kp_gauge_share; docs/estimation.md "The k_P gauge"): for a participant
     who starts near zero the first trials fix little more than k_P W_hat, and without it the
     cloud's k_P stays where the first resamplings put it (False: the move of eta alone, as
-    before 2026-12-25)."""
+    before 2026-12-25); lost_island_nats, lost_island_trials: an island whose log evidence
+    over the last lost_island_trials trials falls more than lost_island_nats (natural log
+    units, >= 0; 0: never) behind the islands' median is lost, and its particles are replaced
+    by a copy of a healthy island's (:meth:`CoadaptiveFilter.replace_lost_islands`;
+    docs/estimation.md "Lost islands"): islands never exchange particles otherwise, and one
+    that settled on a wrong explanation in its first trials keeps its share of the pool."""
 
     learn: tuple = LEARNED
     discount: float = 0.9
@@ -174,6 +180,8 @@ class CoadaptSettings:
     trial_drift: float = 0.001
     island_size: int = 500
     kp_gauge: bool = True
+    lost_island_nats: float = 250.0
+    lost_island_trials: int = 5
 
     def __post_init__(self):
         unknown = [p for p in self.learn if p not in PARAM_NAMES]
@@ -192,7 +200,11 @@ class CoadaptSettings:
             raise EstimatorError(f"outlier_rad must be a finite number > 0 (rad), got {self.outlier_rad!r}")
         if not (np.isfinite(self.trial_drift) and self.trial_drift >= 0):
             raise EstimatorError(f"trial_drift must be a finite number >= 0, got {self.trial_drift!r}")
-        for key, least in (("start_trials", 0), ("start_moves", 1), ("island_size", 0)):
+        if not (np.isfinite(self.lost_island_nats) and self.lost_island_nats >= 0):
+            raise EstimatorError(f"lost_island_nats must be a finite number >= 0 (0: never), "
+                                 f"got {self.lost_island_nats!r}")
+        for key, least in (("start_trials", 0), ("start_moves", 1), ("island_size", 0),
+                           ("lost_island_trials", 1)):
             value = getattr(self, key)
             if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= least):
                 raise EstimatorError(f"{key} must be an integer >= {least}, got {value!r}")
@@ -271,6 +283,12 @@ class CoadaptiveFilter(ParticleFilter):
                 theta[:, a] = own[a]
         self._theta = np.ascontiguousarray(theta)
         self._outliers = 0
+        #: each island's log evidence minus the islands' median, per trial of the lost-island
+        #: test's window (replace_lost_islands)
+        self._deficits = []
+        #: the islands replaced by the lost-island test: (trial, island, the island copied, the
+        #: island's summed deficit over the window in nats, < -lost_island_nats)
+        self.replaced = []
         super().__init__(params, w_hat0, phi, W, C, settings, seed)
         if settings.parallel:
             self.use_all_cores()
@@ -313,6 +331,8 @@ class CoadaptiveFilter(ParticleFilter):
             theta = self._theta.copy()
             logw = self._logw.copy()
         target = np.asarray(target, dtype=float)
+        log_norm = np.zeros((len(self.islands), 1))  # each island's normaliser (coadapt_trial)
+        start_mass = [np.logaddexp.reduce(logw[isl]) for isl in self.islands]
 
         def island(i, isl):
             return coadapt_trial(
@@ -320,11 +340,14 @@ class CoadaptiveFilter(ParticleFilter):
                 steps, target, w_hat[isl], theta[isl], logw[isl], np.uint64(trial_seed(self.seed, trial, i)),
                 co.trial_drift, st.resample_below * (isl.stop - isl.start), st.roughening, st.roughening_floor,
                 co.shrink, co.floors(), co.gauge_spread, co.follows_kp_gauge, st.reseed_std, self.w_hat0.reshape(8),
-                co.expected_learning, True, np.full(4, np.nan), np.zeros(1))
+                co.expected_learning, True, np.full(4, np.nan), log_norm[i])
 
         threads = self._threads
         stats = np.array(list((threads.map if threads else map)(island, range(len(self.islands)), self.islands)))
         n_res, n_rec = stats[:, 0].sum(), stats[:, 1].sum()
+        evidence = [log_norm[i, 0] + np.logaddexp.reduce(logw[isl]) - start_mass[i]
+                    for i, isl in enumerate(self.islands)]
+        self.replace_lost_islands(trial, np.array(evidence), w_hat, theta, logw)
         # every island sees the same samples; the pool's ESS is M^2 / sum(1 / ESS_i) for M islands
         # of equal mass, so the same of each island's smallest ESS is a lower bound of the pool's
         n_miss, min_ess = stats[0, 2], len(self.islands) ** 2 / np.sum(1.0 / np.maximum(stats[:, 3], 1e-300))
@@ -337,6 +360,42 @@ class CoadaptiveFilter(ParticleFilter):
             self._last = est
             self.trials_done = trial + 1
         return est
+
+    def replace_lost_islands(self, trial: int, evidence, w_hat, theta, logw) -> None:
+        """The lost-island test after a sequential trial, in place on the cloud's arrays.
+
+        ``evidence`` (islands): each island's log evidence for the trial (its particle filter's
+        estimate of the trial's marginal likelihood, natural log). Every island saw the same
+        samples, so their differences measure how much worse one island's cloud explains them.
+        An island whose differences from the median of the finite ones, summed over the last
+        ``lost_island_trials`` trials, fall below ``-lost_island_nats`` is lost: its W_hat,
+        parameters and weights become a copy of an island drawn at random from those not
+        lost (random stream ``trial_seed(seed, trial, LOST_ISLAND_STREAM)``), and it inherits
+        that island's window. From the next trial on the copy moves with its own random
+        numbers. Each replacement is recorded in :attr:`replaced` as (trial, island, source,
+        its window's sum in nats).
+        A non-finite evidence (an island without weight) counts as -inf. With one island,
+        ``lost_island_nats = 0`` or no finite evidence nothing happens. The window is not
+        checkpointed: after a resume it starts empty."""
+        co = self.coadapt
+        evidence = np.where(np.isfinite(evidence), evidence, -np.inf)  # no weight: it explains nothing
+        if len(self.islands) < 2 or not co.lost_island_nats or not np.isfinite(evidence).any():
+            return
+        median = np.median(evidence[np.isfinite(evidence)])
+        self._deficits = (self._deficits + [evidence - median])[-co.lost_island_trials:]
+        window = np.sum(self._deficits, axis=0)
+        lost = np.flatnonzero(window < -co.lost_island_nats)
+        healthy = np.flatnonzero(window >= -co.lost_island_nats)
+        if not len(lost) or not len(healthy):
+            return
+        rng = np.random.default_rng(trial_seed(self.seed, trial, LOST_ISLAND_STREAM))
+        for i in lost:
+            j = int(rng.choice(healthy))
+            src, dst = self.islands[j], self.islands[i]
+            w_hat[dst], theta[dst], logw[dst] = w_hat[src], theta[src], logw[src]
+            for deficit in self._deficits:
+                deficit[i] = deficit[j]
+            self.replaced.append((trial, int(i), j, float(window[i])))
 
     def _update_start(self, trial, x, z_obs, steps, target) -> CoadaptEstimate:
         """A start trial: the tempered start's cloud, with equal weights (its resamplings are

@@ -284,6 +284,22 @@ def kp_gauge_share(w_hat, pe, weights, D):
 
 
 @njit(cache=True, nogil=True)
+def log_mean_weight(logw):
+    """log of the mean of exp(logw) over the cloud (-inf where no weight is finite): what a
+    resampling, which resets every log weight to 0, takes out of the evidence."""
+    best = -np.inf
+    for i in range(logw.shape[0]):
+        if logw[i] > best:
+            best = logw[i]
+    if not (best > -np.inf):
+        return -np.inf
+    acc = 0.0
+    for i in range(logw.shape[0]):
+        acc += math.exp(logw[i] - best)
+    return best + math.log(acc / logw.shape[0])
+
+
+@njit(cache=True, nogil=True)
 def _resample(st, logw, weights, idx, work, state, rough_h, rough_floor, shrink, theta_floor, gauge_floor,
               kp_gauge, fixed, D):
     """Systematic resampling of every per-particle array in ``st``; roughening of W_hat and
@@ -356,7 +372,11 @@ def coadapt_trial(fixed, W, D, sigma_rad, outlier_prob, outlier_rad, z_obs, x_ob
     the cloud at the trial start, as the filter does; given, each particle's likelihood depends
     on its own values alone. ``log_norm`` (1): the constants subtracted from the log weights
     (the best particle's at each sample) are added to ``log_norm[0]``, so that without
-    resampling ``logw + log_norm[0]`` is the initial ``logw`` plus the trial's log likelihood.
+    resampling ``logw + log_norm[0]`` is the initial ``logw`` plus the trial's log likelihood;
+    before each resampling the log of the mean weight is added too, so that
+    ``log_norm[0] + logsumexp(logw) - logsumexp(initial logw)`` is the particle filter's
+    estimate of the trial's log evidence (marginal likelihood) either way. A sample that
+    re-seeds the cloud adds nothing to it.
 
     Returns ``(n_resampled, n_recovered, n_missing, min_ess, n_outliers)``; an outlier is an
     observation whose outlier probability ``1 - rho``, weighted over the cloud, exceeds 1/2.
@@ -519,6 +539,7 @@ def coadapt_trial(fixed, W, D, sigma_rad, outlier_prob, outlier_rad, z_obs, x_ob
             min_ess = e
         if e < resample_below:
             n_res += 1
+            log_norm[0] += log_mean_weight(logw)
             _resample(st, logw, weights, idx, work, state, rough_h, rough_floor, shrink, theta_floor,
                       gauge_floor, kp_gauge, fixed, D)
     # a particle whose parameters the Euler step cannot integrate (W_hat overflowed to NaN) has
@@ -533,6 +554,7 @@ def coadapt_trial(fixed, W, D, sigma_rad, outlier_prob, outlier_rad, z_obs, x_ob
             n_bad += 1
     if drop_overflowed and 0 < n_bad < n:
         n_res += 1
+        log_norm[0] += log_mean_weight(logw)
         _resample(st, logw, weights, idx, work, state, rough_h, rough_floor, shrink, theta_floor, gauge_floor,
                   kp_gauge, fixed, D)
     return n_res, n_rec, n_miss, min_ess, n_out

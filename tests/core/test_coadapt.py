@@ -657,7 +657,8 @@ def test_islands_are_independent_filters_pooled_with_equal_mass(session):
     """A cloud of 600 particles with island_size 200 is three filters: island 0 evolves exactly as a
     one-island filter of its own 200 particles would (the other islands' weights never reach it),
     and the pooled estimate gives each island a third of the mass, however unequal their
-    likelihoods."""
+    likelihoods. Islands drawn from the same prior are none of them lost: the default
+    lost-island test replaces none."""
     phi, W, C, data, _ = session
     pooled = CoadaptiveFilter(WRONG, W_HAT0, phi, W, C, PRIOR, FilterSettings(n_particles=600),
                               CoadaptSettings(island_size=200), seed=4)
@@ -682,6 +683,119 @@ def test_islands_are_independent_filters_pooled_with_equal_mass(session):
         # the pool's ESS is that of the equal-mass pool: 9 / sum(1 / ESS_i) for three islands
         ess = [o.sum() ** 2 / (o ** 2).sum() for o in own]
         assert est.ess == pytest.approx(9 / np.sum(1 / np.array(ess)), rel=1e-9)
+    assert pooled.replaced == []
+
+
+def _trial_evidence(f, trial, w_hat, theta, resample_below, g=np.full(4, np.nan)):
+    """The co-adapted kernel's log evidence for one trial of ``f``'s session from the cloud
+    (w_hat, theta) with equal weights, no drift, roughening, move floor or gauge move:
+    ``log_norm + logsumexp(logw_end) - log N``, and how many resamplings the trial made."""
+    x, z_obs, steps = f.obs
+    logw, log_norm = np.zeros(len(w_hat)), np.zeros(1)
+    n_res, *_ = coadapt_kernels.coadapt_trial(
+        f._p, f.W, f.D, f.settings.sigma_rad, 0.01, 1.0, z_obs, x, steps, f.target, w_hat, theta, logw,
+        np.uint64(trial), 0.0, resample_below, 0.0, 0.0, 1.0, np.zeros(6), 0.0, False, 0.0, w_hat[0].reshape(8),
+        True, True, g, log_norm)
+    return log_norm[0] + np.logaddexp.reduce(logw) - np.log(len(w_hat)), n_res
+
+
+@pytest.fixture
+def one_trial(session):
+    """A co-adapted filter holding trial 3's samples (``obs``) and target, for kernel calls."""
+    phi, W, C, data, _ = session
+    f = CoadaptiveFilter(WRONG, W_HAT0, phi, W, C, PRIOR, FilterSettings(n_particles=2), seed=1)
+    t, q, x, target = data[3]
+    f.obs, f.target = f.observations(3, t, q, x), np.asarray(target, float)
+    return f
+
+
+def test_the_trial_evidence_is_each_particle_s_likelihood_mixed_with_equal_weight(one_trial):
+    """Without resampling, the cloud's evidence is log mean_i exp(l_i) of the particles' own log
+    likelihoods, each computed by a cloud of that particle alone (G given, so that a particle's
+    likelihood depends on its own values only)."""
+    rng = np.random.default_rng(2)
+    n = 30
+    w_hat = W_HAT0[None] + 0.05 * rng.standard_normal((n, 2, 4))
+    theta = PRIOR.sample(n, rng)
+    g = WRONG.eta * np.diag(W_HAT0.T @ W_HAT0)
+    alone = [_trial_evidence(one_trial, 3, w_hat[i:i + 1].copy(), theta[i:i + 1].copy(), 0.0, g)[0]
+             for i in range(n)]
+    cloud, _ = _trial_evidence(one_trial, 3, w_hat.copy(), theta.copy(), 0.0, g)
+    assert cloud == pytest.approx(np.logaddexp.reduce(alone) - np.log(n), abs=1e-8)
+    assert np.ptp(alone) > 1.0  # the particles do differ, so the mixture is not one of them
+
+
+def test_resampling_keeps_the_trial_evidence(one_trial):
+    """A cloud of 400 around one W_hat (SD 0.01 per entry), resampled at every sample (ESS at
+    most 400 < 401), estimates the evidence of the same cloud never resampled to within 1 nat
+    (Monte Carlo error; measured 0.1 to 0.3): each resampling's log mean weight enters the
+    normaliser before the weights are reset. Without that term the estimate is about 28
+    nats too high."""
+    rng = np.random.default_rng(5)
+    w_hat = W_HAT0[None] + 0.01 * rng.standard_normal((400, 2, 4))
+    theta = np.repeat(np.log(WRONG.as_array()[None, :6]), 400, axis=0)
+    never, none = _trial_evidence(one_trial, 3, w_hat.copy(), theta.copy(), 0.0)
+    resampled, n_res = _trial_evidence(one_trial, 10, w_hat, theta, 401.0)
+    assert none == 0 and n_res == len(one_trial.obs[0]) - 1  # every sample but the first, which sets z
+    assert resampled == pytest.approx(never, abs=1.0)
+
+
+def test_log_mean_weight_matches_numpy():
+    logw = np.array([-3.0, 0.0, -np.inf, -0.5])
+    assert coadapt_kernels.log_mean_weight(logw) == pytest.approx(np.log(np.mean(np.exp(logw))), rel=1e-14)
+    assert coadapt_kernels.log_mean_weight(np.full(3, -np.inf)) == -np.inf
+
+
+def test_the_lost_island_test_sums_each_island_s_deficit_over_its_window(session):
+    """The rule alone, on given evidences (nats): an island 200 behind the median in each of two
+    trials is lost at the second (window 2, threshold 250), not the first; its arrays become
+    the source island's and it inherits that island's window; an island without weight (NaN
+    evidence) is lost at once; with no finite evidence nothing happens."""
+    phi, W, C, _, _ = session
+    f = CoadaptiveFilter(WRONG, W_HAT0, phi, W, C, PRIOR, FilterSettings(n_particles=30),
+                         CoadaptSettings(island_size=10, lost_island_nats=250.0, lost_island_trials=2), seed=1)
+    w_hat, theta, logw = f._w_hat.copy(), f._theta.copy(), np.log(np.arange(1.0, 31.0))
+    f.replace_lost_islands(0, np.array([10.0, 0.0, -200.0]), w_hat, theta, logw)
+    assert f.replaced == []
+    f.replace_lost_islands(1, np.array([0.0, 10.0, -200.0]), w_hat, theta, logw)
+    (trial, island, source, behind), = f.replaced
+    assert (trial, island, behind) == (1, 2, -400.0) and source in (0, 1)
+    src = f.islands[source]
+    np.testing.assert_array_equal(w_hat[20:], w_hat[src])
+    np.testing.assert_array_equal(theta[20:], theta[src])
+    np.testing.assert_array_equal(logw[20:], logw[src])
+    assert [d[2] for d in f._deficits] == [d[source] for d in f._deficits]
+    f.replace_lost_islands(2, np.array([0.0, np.nan, 1.0]), w_hat, theta, logw)
+    assert f.replaced[-1][:2] == (2, 1)
+    f.replace_lost_islands(3, np.full(3, np.nan), w_hat, theta, logw)
+    assert len(f.replaced) == 2
+
+
+def test_a_lost_island_is_replaced_by_a_copy_of_a_healthy_one(session):
+    """Three islands of 200; island 2 starts with a motor noise sigma_u of 6 (the prior's centre
+    is 1), so its evidence falls far behind the others' in every trial. With the test on (50
+    nats over 2 trials) it is replaced in its first trials by a copy of island 0 or 1, and
+    recorded; islands 0 and 1 evolve bit for bit as with the test off."""
+    phi, W, C, data, _ = session
+    make = lambda nats: CoadaptiveFilter(WRONG, W_HAT0, phi, W, C, PRIOR, FilterSettings(n_particles=600),  # noqa: E731
+                                         CoadaptSettings(island_size=200, lost_island_nats=nats,
+                                                         lost_island_trials=2), seed=4)
+    on, off = make(50.0), make(0.0)
+    bad = on.islands[2]
+    for f in (on, off):
+        f._theta[bad, PARAM_NAMES.index("sigma_u")] = np.log(6.0)
+    for k in range(4):
+        on.update(k, *data[k])
+        off.update(k, *data[k])
+        healthy = slice(0, 400)
+        np.testing.assert_array_equal(on._w_hat[healthy], off._w_hat[healthy])
+        np.testing.assert_array_equal(on._theta[healthy], off._theta[healthy])
+    assert off.replaced == [] and len(on.replaced) >= 1
+    trial, island, source, behind = on.replaced[0]
+    assert island == 2 and source in (0, 1) and trial <= 2 and behind < -50.0
+    # the copy took the healthy island's motor noise
+    assert np.exp(np.median(on._theta[bad, PARAM_NAMES.index("sigma_u")])) < 3.0
+    assert np.exp(np.median(off._theta[bad, PARAM_NAMES.index("sigma_u")])) > 3.0
 
 
 def test_islands_side_by_side_give_the_same_bits(session):

@@ -34,11 +34,15 @@ def test_coadapt_is_off_by_default_and_reads_its_keys():
                                    "estimator.outlier_rad": 0.7,
                                    "estimator.coadapt_gauge_floor": 0.3, "estimator.coadapt_start_trials": 3,
                                    "estimator.coadapt_start_moves": 4, "estimator.coadapt_trial_drift": 0.002,
-                                   "estimator.coadapt_island_size": 250, "estimator.coadapt_kp_gauge": False}))
+                                   "estimator.coadapt_island_size": 250, "estimator.coadapt_kp_gauge": False,
+                                   "estimator.coadapt_lost_island_nats": 40.0,
+                                   "estimator.coadapt_lost_island_trials": 3}))
     assert est.coadapt.learn == ("gamma", "k_P") and est.coadapt.discount == 0.9
     assert est.coadapt.kp_gauge is False and make_estimator(config()).coadapt.kp_gauge is True
     assert est.coadapt.start_trials == 3 and est.coadapt.start_moves == 4 and est.coadapt.trial_drift == 0.002
     assert est.coadapt.island_size == 250
+    assert est.coadapt.lost_island_nats == 40.0 and est.coadapt.lost_island_trials == 3
+    assert make_estimator(config()).coadapt.lost_island_nats == 250.0
     assert est.settings.trial_drift == FilterSettings().trial_drift  # the fixed filter's, unchanged
     assert est.coadapt.outlier_prob == 0.05 and est.coadapt.outlier_rad == 0.7 and est.coadapt.gauge_floor == 0.3
     # the prior is the spread of the six published fits, computed here independently
@@ -69,6 +73,10 @@ def test_coadapt_is_off_by_default_and_reads_its_keys():
     ("estimator.coadapt_island_size", 2.5),
     ("estimator.coadapt_kp_gauge", "yes"),
     ("estimator.coadapt_kp_gauge", 1),
+    ("estimator.coadapt_lost_island_nats", -1.0),
+    ("estimator.coadapt_lost_island_nats", "far"),
+    ("estimator.coadapt_lost_island_trials", 0),
+    ("estimator.coadapt_lost_island_trials", 2.5),
     ("estimator.coadapt_population", ["kamboj2024-s01"]),
     ("estimator.coadapt_population", ["kamboj2024-s01", "nobody"]),
 ])
@@ -120,6 +128,21 @@ def test_too_few_particles_for_coadaptation_are_logged_once(session_file, tmp_pa
     assert build_simulated(cfg, path, estimator=make_estimator(cfg)).runner.run() == "completed"
     messages = read_session(path).tables["events"]["message"]
     assert not any("estimator.particles" in m for m in messages)
+
+
+def test_a_replaced_island_is_logged_in_the_session_file(session_file, tmp_path):
+    """Two islands and a test that any gap trips (1e-9 nats over one trial): the island below
+    the median is replaced after every trial, and each replacement is an event naming the
+    key; with the default test none of the module session's trials has one."""
+    assert not any("island" in m for m in read_session(session_file).tables["events"]["message"])
+    cfg = config(**{"estimator.particles": 1000, "estimator.coadapt_lost_island_nats": 1e-9,
+                    "estimator.coadapt_lost_island_trials": 1, "protocol.blocks": 1,
+                    "protocol.trials_per_block": 2})
+    path = tmp_path / "lost.h5"
+    assert build_simulated(cfg, path, estimator=make_estimator(cfg)).runner.run() == "completed"
+    lost = [m for m in read_session(path).tables["events"]["message"] if "was replaced by a copy" in m]
+    assert [m.split(" island ")[0] for m in lost] == ["particle filter: in trial 1", "particle filter: in trial 2"]
+    assert all(" of 2 was " in m and "estimator.coadapt_lost_island_nats" in m for m in lost)
 
 
 def test_the_tempered_start_is_logged_for_each_of_its_trials(session_file, tmp_path):
